@@ -1,0 +1,5 @@
+import sys
+
+from droneshield.cli import main
+
+sys.exit(main())
