@@ -3,9 +3,16 @@ import math
 
 import numpy as np
 import pytest
+from droneshield.core.types import (
+    Intrinsics,
+    Orientation,
+    Sensor,
+    Site,
+    TrackState,
+    TruthState,
+)
 from scipy.stats import chi2
 
-from droneshield.core.types import Intrinsics, Orientation, Sensor, Site, TrackState, TruthState
 from droneshield.evaluation.crlb import (
     crlb_rmse_m,
     horizontal_crlb,
@@ -13,7 +20,12 @@ from droneshield.evaluation.crlb import (
     posterior_crlb,
     single_scan_crlb,
 )
-from droneshield.evaluation.tracking_metrics import evaluate_tracks, gospa, nees_interval, ospa
+from droneshield.evaluation.tracking_metrics import (
+    evaluate_tracks,
+    gospa,
+    nees_interval,
+    ospa,
+)
 
 C = 50.0
 

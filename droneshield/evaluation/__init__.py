@@ -5,18 +5,26 @@ RMSE and NEES of track files against truth; :mod:`.crlb` — single-scan and
 posterior Cramér–Rao bounds of the sensor geometry.
 """
 from .crlb import crlb_rmse_m, fisher_information, posterior_crlb, single_scan_crlb
-from .tracking_metrics import TrackingScores, TruthTable, TrackTable, evaluate_tracks, gospa, nees_interval, ospa
+from .tracking_metrics import (
+    TrackingScores,
+    TrackTable,
+    TruthTable,
+    evaluate_tracks,
+    gospa,
+    nees_interval,
+    ospa,
+)
 
 __all__ = [
-    "evaluate_tracks",
+    "TrackTable",
     "TrackingScores",
     "TruthTable",
-    "TrackTable",
-    "gospa",
-    "ospa",
-    "nees_interval",
-    "single_scan_crlb",
     "crlb_rmse_m",
+    "evaluate_tracks",
     "fisher_information",
+    "gospa",
+    "nees_interval",
+    "ospa",
     "posterior_crlb",
+    "single_scan_crlb",
 ]

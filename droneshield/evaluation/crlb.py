@@ -39,25 +39,25 @@ reduction factor ``P_d`` for missed detections without clutter
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Optional, Sequence, Tuple
 
 import numpy as np
 
 from droneshield.core.types import Sensor, Site
 
 __all__ = [
-    "sensor_sees",
-    "position_jacobian",
-    "measurement_covariance",
-    "fisher_information",
-    "single_scan_crlb",
-    "crlb_rmse_m",
-    "horizontal_crlb",
-    "cv_transition",
-    "cv_process_noise",
     "PcrlbResult",
+    "crlb_rmse_m",
+    "cv_process_noise",
+    "cv_transition",
+    "fisher_information",
+    "horizontal_crlb",
+    "measurement_covariance",
+    "position_jacobian",
     "posterior_crlb",
+    "sensor_sees",
+    "single_scan_crlb",
 ]
 
 DEFAULT_EXCLUDE = ("adsb",)  # ADS-B reports only cooperative aircraft, never a drone
@@ -158,7 +158,7 @@ def _need(sensor: Sensor, name: str) -> float:
     return float(v)
 
 
-def _sensors(site_or_sensors, exclude: Sequence[str]) -> Tuple[Sensor, ...]:
+def _sensors(site_or_sensors, exclude: Sequence[str]) -> tuple[Sensor, ...]:
     sensors = site_or_sensors.sensors if isinstance(site_or_sensors, Site) else tuple(site_or_sensors)
     return tuple(s for s in sensors if s.type not in exclude)
 
@@ -256,7 +256,7 @@ def posterior_crlb(
     t_s,
     states_enu,
     q_mps2: float,
-    prior_cov: Optional[np.ndarray] = None,
+    prior_cov: np.ndarray | None = None,
     exclude: Sequence[str] = DEFAULT_EXCLUDE,
     use_pd: bool = True,
 ) -> PcrlbResult:

@@ -49,8 +49,9 @@ correlated in time, so the interval is optimistic; it is the standard test.
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -59,14 +60,14 @@ from scipy.stats import chi2
 from droneshield.core.types import TrackState, TruthState
 
 __all__ = [
-    "TruthTable",
-    "TrackTable",
     "GospaTerms",
-    "gospa",
-    "ospa",
-    "nees_interval",
+    "TrackTable",
     "TrackingScores",
+    "TruthTable",
     "evaluate_tracks",
+    "gospa",
+    "nees_interval",
+    "ospa",
 ]
 
 
@@ -81,14 +82,14 @@ class TruthTable:
     """
 
     t_s: np.ndarray  # (K,)
-    ids: Tuple[Any, ...]
+    ids: tuple[Any, ...]
     state: np.ndarray  # (K, N, 6)
-    kinds: Tuple[Optional[str], ...] = ()
+    kinds: tuple[str | None, ...] = ()
 
     @classmethod
     def from_states(
-        cls, truth: Iterable[TruthState], kinds: Optional[Sequence[str]] = None, max_gap_s: float = 5.0
-    ) -> "TruthTable":
+        cls, truth: Iterable[TruthState], kinds: Sequence[str] | None = None, max_gap_s: float = 5.0
+    ) -> TruthTable:
         """Collect truth records (ENU m, m/s; t in s) onto the union of their times.
 
         An object's state at a grid time between two of its own samples is
@@ -96,8 +97,8 @@ class TruthTable:
         nearest own sample, or outside its span, are NaN. ``kinds`` keeps only
         objects of those kinds (e.g. ``["drone"]``).
         """
-        per_id: Dict[Any, List[TruthState]] = {}
-        kind_of: Dict[Any, Optional[str]] = {}
+        per_id: dict[Any, list[TruthState]] = {}
+        kind_of: dict[Any, str | None] = {}
         for s in truth:
             if kinds is not None and s.kind not in kinds:
                 continue
@@ -162,14 +163,14 @@ class TrackTable:
     state: np.ndarray
     covariance: np.ndarray
     deleted: np.ndarray  # (S,) bool: a deletion record
-    track_ids: Tuple[Any, ...]
+    track_ids: tuple[Any, ...]
 
     @classmethod
-    def from_states(cls, tracks: Iterable[TrackState]) -> "TrackTable":
+    def from_states(cls, tracks: Iterable[TrackState]) -> TrackTable:
         """Keep ``confirmed`` snapshots and ``deleted`` records (tentative ones are not reported tracks)."""
         rows = [s for s in tracks if s.status in ("confirmed", "deleted")]
         rows.sort(key=lambda s: s.t)
-        index: Dict[Any, int] = {}
+        index: dict[Any, int] = {}
         tidx = np.array([index.setdefault(_hashable(s.track), len(index)) for s in rows], dtype=int)
         n = len(rows)
         state = np.array([s.state for s in rows], float).reshape(n, 6)
@@ -205,7 +206,7 @@ class GospaTerms:
     false_m2: float
     n_missed: int
     n_false: int
-    assignment: Tuple[Tuple[int, int], ...]  # (truth index, estimate index) pairs closer than c
+    assignment: tuple[tuple[int, int], ...]  # (truth index, estimate index) pairs closer than c
 
 
 def _assign(D: np.ndarray, c: float):
@@ -214,7 +215,7 @@ def _assign(D: np.ndarray, c: float):
     return linear_sum_assignment(cost)
 
 
-def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: Optional[np.ndarray] = None) -> GospaTerms:
+def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | None = None) -> GospaTerms:
     """GOSPA (p = 2, alpha = 2) between truth positions (n, 3) and estimates (m, 3), ENU m.
 
     ``distances`` (n, m) may be given instead of computing Euclidean ones
@@ -228,7 +229,7 @@ def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: Optional[np.nda
     else:
         D = np.asarray(distances, float)
     n, m = D.shape
-    pairs: List[Tuple[int, int]] = []
+    pairs: list[tuple[int, int]] = []
     loc = 0.0
     if n and m:
         r, k = _assign(D, c)
@@ -242,7 +243,7 @@ def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: Optional[np.nda
     return GospaTerms(float(np.sqrt(loc + missed + false)), loc, missed, false, n - a, m - a, tuple(pairs))
 
 
-def ospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: Optional[np.ndarray] = None) -> float:
+def ospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | None = None) -> float:
     """OSPA of order 2 (m) between truth (n, 3) and estimates (m, 3), ENU m; 0 when both are empty."""
     c = float(cutoff_m)
     if distances is None:
@@ -261,7 +262,7 @@ def ospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: Optional[np.ndar
     return float(np.sqrt((np.sum(d**2) + c * c * abs(n - m)) / max(n, m)))
 
 
-def nees_interval(n_samples: int, dim: int, probability: float = 0.95) -> Tuple[float, float]:
+def nees_interval(n_samples: int, dim: int, probability: float = 0.95) -> tuple[float, float]:
     """Two-sided interval of the mean NEES of ``n_samples`` independent ``dim``-D errors."""
     if n_samples <= 0:
         return (float("nan"), float("nan"))
@@ -298,8 +299,8 @@ class TrackingScores:
     n_truth_objects: int
     n_track_ids: int
     track_time_s: float
-    first_match_t: Dict[Any, float] = field(default_factory=dict)  # truth id -> first matched time (s)
-    truth_first_t: Dict[Any, float] = field(default_factory=dict)  # truth id -> first appearance (s)
+    first_match_t: dict[Any, float] = field(default_factory=dict)  # truth id -> first matched time (s)
+    truth_first_t: dict[Any, float] = field(default_factory=dict)  # truth id -> first appearance (s)
     vel_sq_err_sum: float = 0.0
 
     @property
@@ -324,7 +325,7 @@ class TrackingScores:
         minutes = self.track_time_s / 60.0
         return 10.0 * self.id_switches / minutes if minutes > 0 else float("nan")
 
-    def summary(self) -> Dict[str, Any]:
+    def summary(self) -> dict[str, Any]:
         """Scalar figures (JSON-ready; NaN becomes None)."""
         lo, hi = nees_interval(self.nees6.size, 6)
         lo3, hi3 = nees_interval(self.nees3.size, 3)
@@ -370,10 +371,10 @@ def evaluate_tracks(
     truth: Iterable[TruthState] | TruthTable,
     tracks: Iterable[TrackState] | TrackTable,
     cutoff_m: float = 50.0,
-    match_threshold_m: Optional[float] = None,
+    match_threshold_m: float | None = None,
     max_age_s: float = 2.0,
-    eval_times_s: Optional[np.ndarray] = None,
-    kinds: Optional[Sequence[str]] = None,
+    eval_times_s: np.ndarray | None = None,
+    kinds: Sequence[str] | None = None,
 ) -> TrackingScores:
     """Score tracks against truth over time (ENU m, s). See the module docstring for the rules.
 
@@ -394,18 +395,17 @@ def evaluate_tracks(
     g, gl, gm, gf, os_, nt, nk, nm, fp = (np.zeros(K) for _ in range(9))
     latest = np.full(TK.n_tracks, -1, dtype=int)
     ptr = 0
-    S = TK.t_s.size
-    prev_match: Dict[int, int] = {}  # truth j -> track i matched at the previous step
-    last_match: Dict[int, int] = {}  # truth j -> track i last ever matched
+    prev_match: dict[int, int] = {}  # truth j -> track i matched at the previous step
+    last_match: dict[int, int] = {}  # truth j -> track i last ever matched
     idsw = 0
     motp_sum = sq_sum = vel_sq = 0.0
     n_match = 0
     track_time = 0.0
     nees_seen = set()
-    nees6: List[float] = []
-    nees3: List[float] = []
-    first_match: Dict[Any, float] = {}
-    truth_first: Dict[Any, float] = {}
+    nees6: list[float] = []
+    nees3: list[float] = []
+    first_match: dict[Any, float] = {}
+    truth_first: dict[Any, float] = {}
     alive_any = ~np.all(np.isnan(TT.state[..., 0]), axis=0) if TT.n_objects else np.zeros(0, bool)
     for j in np.flatnonzero(alive_any):
         truth_first[TT.ids[j]] = float(TT.t_s[np.flatnonzero(~np.isnan(TT.state[:, j, 0]))[0]])
@@ -444,7 +444,7 @@ def evaluate_tracks(
         # CLEAR-MOT: keep previous correspondences that are still valid, assign the rest
         col_of_track = {int(i): q for q, i in enumerate(live_tracks)}
         row_of_truth = {int(j): r for r, j in enumerate(tj)}
-        matches: List[Tuple[int, int]] = []  # (row, col)
+        matches: list[tuple[int, int]] = []  # (row, col)
         used_r, used_c = set(), set()
         for j, i in prev_match.items():
             r, q = row_of_truth.get(j), col_of_track.get(i)
@@ -461,7 +461,7 @@ def evaluate_tracks(
             for a, b in zip(rr, cc):
                 if sub[a, b] < thr:
                     matches.append((free_r[a], free_c[b]))
-        new_prev: Dict[int, int] = {}
+        new_prev: dict[int, int] = {}
         for r, q in matches:
             j, i = int(tj[r]), int(live_tracks[q])
             if j in last_match and last_match[j] != i:
