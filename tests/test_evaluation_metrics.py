@@ -283,3 +283,57 @@ def test_posterior_crlb_with_process_noise_converges_to_the_riccati_steady_state
     P = Pp - Pp @ H.T @ np.linalg.solve(H @ Pp @ H.T + R, H @ Pp)
     assert res.covariance[-1] == pytest.approx(P, rel=1e-6, abs=1e-9)
     assert res.rmse_pos_m[-1] < math.sqrt(3) * sig  # integration beats a single report
+
+
+# ----------------------------------------------------------------------------- the CLI
+
+
+def _write_case(tmp_path, bad_line=False):
+    from droneshield.core import formats
+
+    t = np.arange(0.0, 5.0, 1.0)
+    truth = _truth_line("a", t, [0, 0, 50], [10, 0, 0])
+    tracks = [_track(7, s, [10 * s, 4, 50], [10, 0, 0]) for s in t]
+    formats.write_truth(tmp_path / "truth.jsonl", truth)
+    formats.write_tracks(tmp_path / "tracks.jsonl", tracks)
+    if bad_line:
+        with open(tmp_path / "tracks.jsonl", "a", encoding="utf-8") as f:
+            f.write('{"t": "soon", "track": 7}\n')
+    site = Site(sensors=(_bearing_sensor("s", [0, -400, 0], 1.0, 1.0), _bearing_sensor("w", [-900, 0, 0], 1.0, 1.0)))
+    formats.write_site(tmp_path / "site.json", site)
+    return site, truth
+
+
+def test_evaluate_cli_prints_one_json_object_with_the_required_keys(tmp_path, capsys):
+    import json
+
+    from droneshield.cli import main
+
+    site, truth = _write_case(tmp_path)
+    rc = main(["evaluate", "--truth", str(tmp_path / "truth.jsonl"), "--tracks", str(tmp_path / "tracks.jsonl"),
+               "--site", str(tmp_path / "site.json"), "--cutoff-m", "30"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("gospa_mean", "gospa_loc", "gospa_missed", "gospa_false", "ospa_mean", "mota", "motp_m",
+                "id_switches", "rmse_m", "nees_mean", "nees_interval_95", "n_truth", "n_tracks", "duration_s",
+                "crlb_rmse_m"):
+        assert key in out, key
+    assert out["rmse_m"] == pytest.approx(4.0)
+    assert out["gospa_mean"] == pytest.approx(4.0)
+    assert out["cutoff_m"] == 30.0
+    assert (out["n_truth"], out["n_tracks"], out["duration_s"]) == (1, 1, 4.0)
+    pts = np.array([s.position for s in truth])
+    assert out["crlb_rmse_m"] == pytest.approx(float(np.sqrt(np.mean(crlb_rmse_m(site, pts) ** 2))))
+
+
+def test_evaluate_cli_reports_a_bad_line_and_scores_the_rest(tmp_path, capsys):
+    import json
+
+    from droneshield.cli import main
+
+    _write_case(tmp_path, bad_line=True)
+    rc = main(["evaluate", "--truth", str(tmp_path / "truth.jsonl"), "--tracks", str(tmp_path / "tracks.jsonl")])
+    cap = capsys.readouterr()
+    assert rc == 1
+    assert "tracks.jsonl:6:" in cap.err
+    assert json.loads(cap.out)["rmse_m"] == pytest.approx(4.0)
