@@ -1,0 +1,203 @@
+"""EKF and UKF: the same numbers as filterpy's reference filters, Joseph-form
+covariances that stay symmetric positive definite, jitter only when S cannot
+be factored, statistically consistent on Monte Carlo runs (NEES and NIS inside
+their chi-square intervals) and fast when vectorised over 1,000 tracks."""
+
+import time
+
+import numpy as np
+import pytest
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+from scipy.stats import binom, chi2
+
+from droneshield.tracking.filters import EKF, UKF, cholesky_with_jitter, filter_from_config
+from droneshield.tracking.measurements import AzElModel, AzElRangeModel, PositionModel
+from droneshield.tracking.motion import ConstantAcceleration, ConstantVelocity
+
+
+def spd(rng, d, scale=1.0):
+    A = rng.normal(size=(d, d))
+    return scale * (A @ A.T + d * np.eye(d))
+
+
+def test_ekf_equals_filterpy_kalman_filter_on_a_linear_position_update():
+    rng = np.random.default_rng(1)
+    x = np.array([100.0, 200.0, 50.0, 5.0, -3.0, 1.0])
+    P = spd(rng, 6, 20.0)
+    cv = ConstantVelocity(1.3)
+    z = np.array([103.0, 195.0, 52.0])
+    kf = KalmanFilter(6, 3)
+    kf.x, kf.P = x.copy(), P.copy()
+    kf.F, kf.Q = cv.transition(np.array([0.8]))[0], cv.process_noise(np.array([0.8]))[0]
+    kf.H, kf.R = np.hstack([np.eye(3), np.zeros((3, 3))]), 4.0 * np.eye(3)
+    kf.predict()
+    kf.update(z)
+    ekf = EKF()
+    xp, Pp = ekf.predict(cv, x[None], P[None], np.array([0.8]))
+    res = ekf.update(PositionModel(2.0), xp, Pp, z[None])
+    np.testing.assert_allclose(res.x[0], kf.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.P[0], kf.P, rtol=0, atol=1e-9)
+    assert res.log_likelihood[0] == pytest.approx(kf.log_likelihood, abs=1e-9)
+    assert res.nis[0] == pytest.approx(float(kf.y @ np.linalg.solve(kf.S, kf.y)), abs=1e-9)
+
+
+def test_ekf_equals_filterpy_extended_kalman_filter_on_a_radar_update():
+    rng = np.random.default_rng(2)
+    model = AzElRangeModel([10.0, -20.0, 3.0], 0.5, 0.7, 4.0)
+    x = np.array([800.0, 600.0, 120.0, 5.0, -3.0, 1.0])
+    P = spd(rng, 6, 10.0)
+    z = model.h(x[None]) + np.array([[0.004, -0.003, 6.0]])
+    ref = ExtendedKalmanFilter(6, 3)
+    ref.x, ref.P, ref.R = x.copy(), P.copy(), model.R()[0]
+
+    def residual(a, b):
+        return model.residual(a[None], b[None])[0]
+
+    ref.update(z[0], lambda s: model.jacobian(s[None])[0], lambda s: model.h(s[None])[0], residual=residual)
+    res = EKF().update(model, x[None], P[None], z)
+    np.testing.assert_allclose(res.x[0], ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.P[0], ref.P, rtol=0, atol=1e-9)
+
+
+def test_ukf_equals_filterpy_ukf_with_circular_mean_and_wrapped_residual():
+    rng = np.random.default_rng(3)
+    # Target almost due north of the sensor, so azimuth sigma points straddle 0/2 pi.
+    model = AzElRangeModel([0.0, 0.0, 0.0], 0.5, 0.5, 3.0)
+    x = np.array([0.5, 900.0, 120.0, 5.0, -3.0, 1.0])
+    P = spd(rng, 6, 30.0)
+    z = model.h(x[None]) + np.array([[-0.002, 0.001, 4.0]])
+    pts = MerweScaledSigmaPoints(6, alpha=1.0, beta=2.0, kappa=0.0)
+
+    def z_mean(sig, Wm):
+        s, c = Wm @ np.sin(sig[:, :2]), Wm @ np.cos(sig[:, :2])
+        return np.array([np.arctan2(s[0], c[0]), np.arctan2(s[1], c[1]), Wm @ sig[:, 2]])
+
+    ref = UnscentedKalmanFilter(
+        6,
+        3,
+        1.0,
+        hx=lambda s: model.h(s[None])[0],
+        fx=lambda s, dt: s,
+        points=pts,
+        z_mean_fn=z_mean,
+        residual_z=lambda a, b: model.residual(a[None], b[None])[0],
+    )
+    ref.x, ref.P, ref.R = x.copy(), P.copy(), model.R()[0]
+    ref.sigmas_f = pts.sigma_points(ref.x, ref.P)
+    ref.update(z[0])
+    res = UKF().update(model, x[None], P[None], z)
+    np.testing.assert_allclose(res.x[0], ref.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.P[0], ref.P, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.S[0], ref.S, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("filt", [EKF(), UKF()], ids=["ekf", "ukf"])
+def test_update_of_a_nine_state_ca_track_uses_only_the_kinematic_part(filt):
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(5, 9)) * 100
+    P = np.stack([spd(rng, 9) for _ in range(5)])
+    xp, Pp = filt.predict(ConstantAcceleration(1.0), x, P, np.full(5, 0.5))
+    res = filt.update(PositionModel(1.0), xp, Pp, xp[:, :3] + 1.0)
+    assert res.x.shape == (5, 9) and res.P.shape == (5, 9, 9)
+    assert np.all(np.linalg.eigvalsh(res.P)[:, 0] > 0)
+
+
+def test_cholesky_jitter_is_added_only_to_rows_that_need_it_and_reported():
+    good = np.diag([4.0, 1.0])
+    bad = np.array([[1.0, 1.0], [1.0, 1.0 - 1e-17]])  # singular to working precision
+    L, jitter = cholesky_with_jitter(np.stack([good, bad, good]))
+    assert jitter[0] == 0.0 and jitter[2] == 0.0 and jitter[1] > 0.0
+    np.testing.assert_allclose(L[0] @ L[0].T, good)
+    np.testing.assert_allclose(L[1] @ L[1].T, bad + jitter[1] * np.eye(2), rtol=1e-12)
+    assert jitter[1] < 1e-9  # tiny compared with the matrix scale of 1
+
+
+def simulate_cv(rng, n_runs, n_steps, dt, q, x0):
+    """CV truths driven by the model's own exact discrete noise, all runs at once."""
+    cv = ConstantVelocity(q)
+    F, Q = cv.transition(np.array([dt]))[0], cv.process_noise(np.array([dt]))[0]
+    Lq = np.linalg.cholesky(Q)
+    xs = [np.broadcast_to(x0, (n_runs, 6)).copy()]
+    for _ in range(n_steps):
+        xs.append(xs[-1] @ F.T + rng.normal(size=(n_runs, 6)) @ Lq.T)
+    return cv, np.stack(xs[1:])  # (steps, runs, 6)
+
+
+def chi2_mean_interval(dof, n_runs, level=0.95):
+    """Two-sided interval of the average of n_runs chi-square(dof) variables."""
+    a = (1 - level) / 2
+    return chi2.ppf(a, dof * n_runs) / n_runs, chi2.ppf(1 - a, dof * n_runs) / n_runs
+
+
+def run_consistency(filt, sensors, n_runs=100, n_steps=40, dt=1.0, q=0.5, seed=7):
+    rng = np.random.default_rng(seed)
+    x0 = np.array([1200.0, 900.0, 150.0, -8.0, 5.0, 0.5])
+    cv, truth = simulate_cv(rng, n_runs, n_steps, dt, q, x0)
+    P0 = np.diag([40.0, 40.0, 20.0, 3.0, 3.0, 1.0]) ** 2
+    x = x0 + rng.normal(size=(n_runs, 6)) @ np.linalg.cholesky(P0).T
+    P = np.broadcast_to(P0, (n_runs, 6, 6)).copy()
+    nees, nis = [], []
+    for k in range(n_steps):
+        x, P = filt.predict(cv, x, P, np.full(n_runs, dt))
+        nis_k = 0.0
+        for model in sensors:
+            zt = model.h(truth[k])
+            z = zt + rng.normal(size=zt.shape) * np.sqrt(np.diagonal(model.R()[0]))
+            res = filt.update(model, x, P, z)
+            x, P = res.x, res.P
+            nis_k = nis_k + res.nis
+        e = truth[k] - x
+        nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]))
+        nis.append(nis_k)
+    return np.array(nees), np.array(nis)  # (steps, runs)
+
+
+@pytest.mark.parametrize("filt", [EKF(), UKF()], ids=["ekf", "ukf"])
+@pytest.mark.parametrize("scenario", ["radar", "two_az_el"])
+def test_nees_and_nis_lie_in_their_95_percent_chi_square_intervals(filt, scenario):
+    if scenario == "radar":
+        sensors = [AzElRangeModel([0.0, 0.0, 5.0], 0.3, 0.3, 5.0)]
+    else:
+        sensors = [AzElModel([0.0, 0.0, 2.0], 0.3, 0.3), AzElModel([1500.0, -200.0, 2.0], 0.3, 0.3)]
+    n_runs, n_steps = 100, 40
+    nees, nis = run_consistency(filt, sensors, n_runs=n_runs, n_steps=n_steps)
+    nis_dof = sum(m.dim for m in sensors)
+    lo, hi = chi2_mean_interval(6, n_runs)
+    lo_z, hi_z = chi2_mean_interval(nis_dof, n_runs)
+    mean_nees, mean_nis = nees.mean(axis=1), nis.mean(axis=1)
+    # A consistent filter leaves a step outside its 95 % interval with p = 0.05;
+    # allow as many misses as a binomial(n_steps, 0.05) gives at the 99.9 % point.
+    allowed = binom.ppf(0.999, n_steps, 0.05)
+    outside_nees = np.sum((mean_nees < lo) | (mean_nees > hi))
+    outside_nis = np.sum((mean_nis < lo_z) | (mean_nis > hi_z))
+    assert outside_nees <= allowed, f"NEES outside [{lo:.2f}, {hi:.2f}] at {outside_nees} steps: {mean_nees.round(2)}"
+    assert outside_nis <= allowed, f"NIS outside [{lo_z:.2f}, {hi_z:.2f}] at {outside_nis} steps: {mean_nis.round(2)}"
+    # And the grand mean over every step and run is near the state dimension.
+    lo_all, hi_all = chi2_mean_interval(6, n_runs * n_steps, level=0.999)
+    assert lo_all * 0.95 < nees.mean() < hi_all * 1.05
+
+
+def test_filters_are_built_by_name_and_unknown_names_are_rejected():
+    assert isinstance(filter_from_config("ekf"), EKF)
+    ukf = filter_from_config({"name": "ukf", "alpha": 0.5})
+    assert isinstance(ukf, UKF) and ukf.alpha == 0.5
+    with pytest.raises(ValueError, match="unknown filter 'kalman'"):
+        filter_from_config("kalman")
+
+
+def test_one_vectorised_ekf_predict_and_update_of_1000_tracks_is_under_5_ms():
+    rng = np.random.default_rng(5)
+    n = 1000
+    x = np.concatenate([rng.normal(0, 1000, (n, 3)), rng.normal(0, 10, (n, 3))], -1)
+    P = np.stack([spd(rng, 6, 10.0) for _ in range(n)])
+    model = AzElRangeModel(rng.normal(0, 10, (n, 3)), 0.5, 0.5, 3.0)
+    z = model.h(x)
+    cv, ekf, dt = ConstantVelocity(1.0), EKF(), np.full(n, 0.5)
+    times = []
+    for _ in range(15):
+        t0 = time.perf_counter()
+        xp, Pp = ekf.predict(cv, x, P, dt)
+        ekf.update(model, xp, Pp, z)
+        times.append(time.perf_counter() - t0)
+    # Best of several runs: the machine is shared, the best one measures the code.
+    assert min(times) < 5e-3, f"best {min(times) * 1e3:.2f} ms"

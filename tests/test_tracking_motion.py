@@ -1,0 +1,158 @@
+"""Motion models: exact discrete F and Q (checked against Van Loan's matrix
+exponential and filterpy), vectorised over tracks, and behaving as their
+physics says (a coordinated turn keeps speed and turns at its rate)."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+from filterpy.common import Q_continuous_white_noise
+
+from droneshield.tracking.motion import (
+    ConstantAcceleration,
+    ConstantVelocity,
+    CoordinatedTurn,
+    ModeSet,
+    NearHover,
+    default_mode_set,
+    motion_model_from_config,
+)
+
+DTS = np.array([0.0, 1e-5, 3e-3, 0.1, 0.5, 1.0, 2.5, 7.0])
+
+
+def van_loan(A, Qc, dt):
+    """Exact discrete (F, Q) of dx = A x dt + dw, E[dw dw^T] = Qc dt (Van Loan 1978)."""
+    d = A.shape[0]
+    M = np.zeros((2 * d, 2 * d))
+    M[:d, :d], M[:d, d:], M[d:, d:] = -A, Qc, A.T
+    E = scipy.linalg.expm(M * dt)
+    F = E[d:, d:].T
+    return F, F @ E[:d, d:]
+
+
+def kinematic_A(d=6):
+    A = np.zeros((d, d))
+    A[0:3, 3:6] = np.eye(3)
+    if d == 9:
+        A[3:6, 6:9] = np.eye(3)
+    return A
+
+
+def assert_matches_van_loan(model, A, Qc):
+    F, Q = model.transition(DTS), model.process_noise(DTS)
+    assert F.shape == Q.shape == (len(DTS), model.state_dim, model.state_dim)
+    for i, dt in enumerate(DTS):
+        Fv, Qv = van_loan(A, Qc, dt)
+        np.testing.assert_allclose(F[i], Fv, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(Q[i], Qv, rtol=1e-8, atol=1e-12 * max(1.0, np.abs(Qv).max()))
+
+
+def test_cv_q_is_the_exact_white_noise_acceleration_integral():
+    q, qz = 2.0, 0.3
+    Qc = np.diag([0, 0, 0, q, q, qz])
+    assert_matches_van_loan(ConstantVelocity(q, q_vertical_mps2=qz), kinematic_A(), Qc)
+
+
+def test_cv_q_equals_filterpy_continuous_white_noise():
+    dt, q = 0.7, 1.5
+    ref = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=q, block_size=3, order_by_dim=False)
+    np.testing.assert_allclose(ConstantVelocity(q).process_noise(np.array([dt]))[0], ref, rtol=1e-12)
+
+
+def test_ca_is_exact_and_equals_filterpy_for_nine_states():
+    q = 0.7
+    Qc = np.zeros((9, 9))
+    Qc[6:, 6:] = q * np.eye(3)
+    assert_matches_van_loan(ConstantAcceleration(q), kinematic_A(9), Qc)
+    ref = Q_continuous_white_noise(dim=3, dt=0.4, spectral_density=q, block_size=3, order_by_dim=False)
+    np.testing.assert_allclose(ConstantAcceleration(q).process_noise(np.array([0.4]))[0], ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("omega_dps", [15.0, -15.0, 3.0, 90.0])
+def test_coordinated_turn_f_and_q_are_exact_for_the_rotating_dynamics(omega_dps):
+    q, qz = 2.0, 0.5
+    w = -np.radians(omega_dps)  # anticlockwise rate in the (e, n) plane
+    A = kinematic_A()
+    A[3, 4], A[4, 3] = -w, w
+    assert_matches_van_loan(CoordinatedTurn(omega_dps, q, q_vertical_mps2=qz), A, np.diag([0, 0, 0, q, q, qz]))
+
+
+def test_right_turn_keeps_speed_and_increases_compass_heading_at_its_rate():
+    ct = CoordinatedTurn.right(15.0)
+    x = np.array([[0.0, 0.0, 100.0, 0.0, 20.0, 1.0]])  # heading north at 20 m/s
+    dt = 2.0
+    x1, _ = ct.predict(x, np.zeros((1, 6, 6)), np.array([dt]))
+    heading = np.degrees(np.arctan2(x1[0, 3], x1[0, 4]))
+    assert heading == pytest.approx(15.0 * dt, abs=1e-9)
+    assert np.hypot(x1[0, 3], x1[0, 4]) == pytest.approx(20.0, rel=1e-12)
+    # The position lies on the circle of radius v / omega centred to the right (east).
+    radius = 20.0 / np.radians(15.0)
+    assert np.hypot(x1[0, 0] - radius, x1[0, 1]) == pytest.approx(radius, rel=1e-12)
+    assert x1[0, 2] == pytest.approx(100.0 + 1.0 * dt)
+    assert CoordinatedTurn.left(15.0).omega_dps == -15.0
+
+
+def test_near_hover_velocity_decays_with_its_time_constant_and_q_is_exact():
+    tau, q = 2.0, 0.3
+    A = kinematic_A()
+    A[3:6, 3:6] = -np.eye(3) / tau
+    assert_matches_van_loan(NearHover(tau, q), A, np.diag([0, 0, 0, q, q, q]))
+    x1, _ = NearHover(tau, q).predict(np.array([[0, 0, 0, 4.0, 0, 0]]), np.zeros((1, 6, 6)), np.array([tau]))
+    assert x1[0, 3] == pytest.approx(4.0 / np.e, rel=1e-12)
+    assert x1[0, 0] == pytest.approx(4.0 * tau * (1 - 1 / np.e), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "model", [ConstantVelocity(1.0), ConstantAcceleration(0.5), CoordinatedTurn(15.0), NearHover(2.0, 0.2)]
+)
+def test_predict_is_f_x_and_f_p_ft_plus_q_for_every_track_at_once(model):
+    rng = np.random.default_rng(3)
+    n, d = 40, model.state_dim
+    x = rng.normal(size=(n, d)) * 50
+    A = rng.normal(size=(n, d, d))
+    P = A @ np.swapaxes(A, 1, 2) + np.eye(d)
+    dt = rng.uniform(0, 3, n)
+    x1, P1 = model.predict(x, P, dt)
+    F, Q = model.transition(dt), model.process_noise(dt)
+    for i in range(n):
+        np.testing.assert_allclose(x1[i], F[i] @ x[i], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(P1[i], F[i] @ P[i] @ F[i].T + Q[i], rtol=1e-10, atol=1e-9)
+    np.testing.assert_array_equal(P1, np.swapaxes(P1, 1, 2))
+    assert np.all(np.linalg.eigvalsh(Q[dt > 0])[:, 0] > -1e-12 * np.abs(Q).max())
+
+
+def test_zero_time_step_is_the_identity_with_no_noise():
+    for model in (ConstantVelocity(), ConstantAcceleration(), CoordinatedTurn(), NearHover()):
+        d = model.state_dim
+        np.testing.assert_allclose(model.transition(np.zeros(1))[0], np.eye(d), atol=1e-15)
+        np.testing.assert_allclose(model.process_noise(np.zeros(1))[0], np.zeros((d, d)), atol=1e-15)
+
+
+def test_mode_transition_matrix_is_row_stochastic_and_follows_sojourn_times():
+    ms = default_mode_set()
+    dt = np.array([0.0, 0.5, 4.0])
+    Pi = ms.transition_matrix(dt)
+    assert Pi.shape == (3, 5, 5)
+    np.testing.assert_allclose(Pi.sum(-1), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(Pi[0], np.eye(5), atol=1e-15)
+    np.testing.assert_allclose(np.diagonal(Pi[2]), np.exp(-4.0 / np.array(ms.sojourn_s)), rtol=1e-12)
+    fixed = ModeSet((ConstantVelocity(), NearHover()), matrix=((0.9, 0.1), (0.2, 0.8)))
+    np.testing.assert_allclose(fixed.transition_matrix(np.array([7.0]))[0], [[0.9, 0.1], [0.2, 0.8]])
+    assert ms.mode_names == ("cruise", "turn_left", "turn_right", "hover", "manoeuvre")
+
+
+def test_models_are_built_by_name_from_config_and_bad_configs_say_why():
+    assert isinstance(motion_model_from_config("cv"), ConstantVelocity)
+    assert motion_model_from_config({"name": "cv", "q_mps2": 3.0}).q_mps2 == 3.0
+    assert motion_model_from_config({"name": "ct", "direction": "left", "omega_dps": 10}).omega_dps == -10.0
+    assert motion_model_from_config("ca").state_dim == 9
+    assert isinstance(motion_model_from_config("hover"), NearHover)
+    imm = motion_model_from_config({"name": "imm", "modes": ["cv", {"name": "hover", "tau_s": 3}], "sojourn_s": [5, 4]})
+    assert isinstance(imm, ModeSet) and imm.n_modes == 2
+    assert motion_model_from_config("imm").n_modes == 5
+    with pytest.raises(ValueError, match="unknown motion model 'warp'"):
+        motion_model_from_config("warp")
+    with pytest.raises(ValueError, match="bad parameters for motion model 'cv'"):
+        motion_model_from_config({"name": "cv", "q": 1})
+    with pytest.raises(ValueError, match="share one state dimension"):
+        ModeSet((ConstantVelocity(), ConstantAcceleration()))

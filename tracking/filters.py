@@ -1,0 +1,340 @@
+"""Kalman filters (EKF, UKF) vectorised over tracks.
+
+Frame and units: states ``x`` (n, d) in ENU metres and m/s (first six
+components ``[e, n, u, ve, vn, vu]``; a 9-D constant-acceleration state
+appends m/s^2), covariances ``P`` (n, d, d) in those units. Measurements
+``z`` (n, dim) in the measurement model's units (angles in radians, ranges m,
+pixels px). Row ``i`` of ``x``, ``P`` and ``z`` is one (track, detection)
+pair; the measurement model's rows broadcast against them.
+
+Both filters predict through the motion model (linear dynamics, so the
+unscented transform of the prediction would be exact and is not needed) and
+differ in the update:
+
+* :class:`EKF`: linearised at the predicted state, Joseph-form covariance update.
+* :class:`UKF`: Merwe scaled sigma points for all rows at once, circular
+  weighted means of angle components, wrapped residuals, and the
+  statistically linearised Joseph form (PSD by construction).
+
+Innovation covariances ``S`` are factored by a batched Cholesky; where it
+fails (ill-conditioned or indefinite ``S``) the smallest jitter that makes it
+factorable is added to those rows only and reported in ``UpdateResult.jitter``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "EKF",
+    "UKF",
+    "Filter",
+    "UpdateResult",
+    "cholesky_with_jitter",
+    "filter_from_config",
+    "gaussian_log_likelihood",
+]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """Outcome of a batched measurement update (row ``i``: one track/detection pair).
+
+    ``x`` (n, d), ``P`` (n, d, d) posterior; ``innovation`` (n, dim) wrapped
+    residual ``z - h(x)``; ``S`` (n, dim, dim) its covariance; ``log_likelihood``
+    (n,) the Gaussian log-density of the innovation; ``nis`` (n,) the normalised
+    innovation squared ``y^T S^-1 y``; ``jitter`` (n,) diagonal loading added to
+    ``S`` to factor it (0 for healthy rows).
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+    innovation: np.ndarray
+    S: np.ndarray
+    log_likelihood: np.ndarray
+    nis: np.ndarray
+    jitter: np.ndarray
+
+
+@runtime_checkable
+class Filter(Protocol):
+    """A vectorised Bayesian filter: predict, update and gating innovations."""
+
+    def predict(self, motion: Any, x: np.ndarray, P: np.ndarray, dt_s: np.ndarray) -> tuple: ...
+
+    def update(self, meas: Any, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> UpdateResult: ...
+
+    def innovation(self, meas: Any, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> tuple: ...
+
+
+def _sym(A: np.ndarray) -> np.ndarray:
+    return 0.5 * (A + np.swapaxes(A, -1, -2))
+
+
+def cholesky_with_jitter(A: np.ndarray, rel_floor: float = 1e-12):
+    """Lower Cholesky factors of symmetric (n, m, m) ``A``; adds jitter only where needed.
+
+    Rows whose factorisation fails get ``A + j I`` with ``j`` the smallest of
+    ``(|lambda_min| + rel_floor * trace / m) * 10^k`` (k = 0, 1, ...) that
+    factors. Returns ``(L, jitter)`` with ``jitter`` (n,) the loading added.
+    """
+    A = _sym(np.asarray(A, dtype=float))
+    n, m = A.shape[0], A.shape[-1]
+    jitter = np.zeros(n)
+    try:
+        return np.linalg.cholesky(A), jitter
+    except np.linalg.LinAlgError:
+        pass
+    L = np.empty_like(A)
+    eye = np.eye(m)
+    # Find the failing rows without a Python loop over all of them.
+    finite = np.all(np.isfinite(A.reshape(n, -1)), axis=1)
+    lam_min = np.full(n, -np.inf)
+    lam_min[finite] = np.linalg.eigvalsh(A[finite])[:, 0]
+    scale = np.abs(np.trace(A, axis1=-2, axis2=-1)) / m
+    scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+    tiny = rel_floor * scale
+    ok = finite & (lam_min > tiny)
+    if ok.any():
+        L[ok] = np.linalg.cholesky(A[ok])
+    for i in np.flatnonzero(~ok):  # only the ill-conditioned rows, usually none
+        Ai = A[i] if finite[i] else np.where(np.isfinite(A[i]), A[i], 0.0)
+        j = max(-float(lam_min[i]), 0.0) + float(tiny[i]) if np.isfinite(lam_min[i]) else float(scale[i])
+        for _ in range(40):
+            try:
+                L[i] = np.linalg.cholesky(Ai + j * eye)
+                break
+            except np.linalg.LinAlgError:
+                j *= 10.0
+        jitter[i] = j
+    return L, jitter
+
+
+def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``L^-1 B`` for batched lower-triangular ``L`` (n, m, m) and ``B`` (n, m, k)."""
+    return np.linalg.solve(L, B)
+
+
+def gaussian_log_likelihood(y: np.ndarray, L: np.ndarray):
+    """Log N(y; 0, S) and NIS for innovations ``y`` (n, m) with ``S = L L^T``."""
+    w = _solve_lower(L, y[..., None])[..., 0]
+    nis = np.sum(w * w, -1)
+    logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), -1)
+    m = y.shape[-1]
+    return -0.5 * (nis + logdet + m * _LOG_2PI), nis
+
+
+def _pad_jacobian(H6: np.ndarray, d: int) -> np.ndarray:
+    """Measurement Jacobians over the 6-D kinematic state padded with zeros to d columns."""
+    if d == H6.shape[-1]:
+        return H6
+    H = np.zeros(H6.shape[:-1] + (d,))
+    H[..., :6] = H6
+    return H
+
+
+def _broadcast_R(meas, n: int) -> np.ndarray:
+    R = np.asarray(meas.R(), dtype=float)
+    if R.ndim == 2:
+        R = R[None]
+    return np.broadcast_to(R, (n,) + R.shape[-2:])
+
+
+def _as_batch(x, P):
+    x = np.asarray(x, dtype=float)
+    P = np.asarray(P, dtype=float)
+    if x.ndim != 2 or P.ndim != 3 or P.shape != x.shape + (x.shape[1],):
+        raise ValueError(f"expected x (n, d) and P (n, d, d), got {x.shape} and {P.shape}")
+    return x, P
+
+
+class EKF:
+    r"""Extended Kalman filter, batched over rows.
+
+    .. math::
+
+        y = z \ominus h(\hat x),\quad H = \partial h/\partial x|_{\hat x},\quad
+        S = H P H^T + R,\quad K = P H^T S^{-1}
+
+        x^+ = \hat x + K y,\qquad
+        P^+ = (I - K H) P (I - K H)^T + K R K^T \ \text{(Joseph form, symmetrised)}
+
+    :math:`\ominus` wraps angle components to :math:`[-\pi, \pi)`.
+    """
+
+    name = "ekf"
+
+    def predict(self, motion, x, P, dt_s):
+        """Propagate (n, d) states and (n, d, d) covariances over ``dt_s`` (n,) seconds."""
+        x, P = _as_batch(x, P)
+        return motion.predict(x, P, dt_s)
+
+    def _linearise(self, meas, x, P, z):
+        n, d = x.shape
+        zhat = meas.h(x[:, :6])
+        y = meas.residual(np.asarray(z, dtype=float), zhat)
+        H = _pad_jacobian(meas.jacobian(x[:, :6]), d)
+        R = _broadcast_R(meas, n)
+        PHt = P @ np.swapaxes(H, -1, -2)
+        S = _sym(H @ PHt + R)
+        return y, H, R, PHt, S
+
+    def innovation(self, meas, x, P, z):
+        """Wrapped innovation ``y`` (n, dim) and its covariance ``S`` (n, dim, dim), for gating."""
+        x, P = _as_batch(x, P)
+        y, _, _, _, S = self._linearise(meas, x, P, z)
+        return y, S
+
+    def update(self, meas, x, P, z) -> UpdateResult:
+        """Batched EKF update of rows (x[i], P[i]) with z[i]; see the class docstring."""
+        x, P = _as_batch(x, P)
+        n, d = x.shape
+        y, H, R, PHt, S = self._linearise(meas, x, P, z)
+        L, jitter = cholesky_with_jitter(S)
+        S_used = S + jitter[:, None, None] * np.eye(S.shape[-1]) if jitter.any() else S
+        # K = P H^T S^-1, from S K^T = H P (S symmetric).
+        K = np.swapaxes(np.linalg.solve(S_used, np.swapaxes(PHt, -1, -2)), -1, -2)
+        x_new = x + np.einsum("nij,nj->ni", K, y)
+        IKH = np.eye(d) - K @ H
+        P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+        ll, nis = gaussian_log_likelihood(y, L)
+        return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
+
+
+def _circular_weighted_mean(Z: np.ndarray, w: np.ndarray, angle_mask: np.ndarray) -> np.ndarray:
+    """Weighted mean over sigma points (axis 0) of Z (k, n, dim); angles by circular mean."""
+    mean = np.einsum("k,knm->nm", w, Z)
+    if np.any(angle_mask):
+        A = Z[..., angle_mask]
+        s = np.einsum("k,knm->nm", w, np.sin(A))
+        c = np.einsum("k,knm->nm", w, np.cos(A))
+        mean[..., angle_mask] = np.arctan2(s, c)
+    return mean
+
+
+class UKF:
+    r"""Unscented Kalman filter with Merwe scaled sigma points, batched over rows.
+
+    Sigma points :math:`\mathcal X_0 = \hat x`, :math:`\mathcal X_{\pm i} = \hat x \pm
+    [\sqrt{(d + \lambda) P}]_i`, :math:`\lambda = \alpha^2 (d + \kappa) - d`, weights
+    :math:`W^m_0 = \lambda/(d+\lambda)`, :math:`W^c_0 = W^m_0 + 1 - \alpha^2 + \beta`,
+    :math:`W_i = 1/(2(d+\lambda))`. Defaults :math:`\alpha = 1, \beta = 2, \kappa = 0`
+    keep every covariance weight non-negative, so the joint sigma-point
+    covariance is PSD. Then
+
+    .. math::
+
+        \hat z = \textstyle\sum_i W^m_i \mathcal Z_i \ \text{(angles: }
+        \operatorname{atan2}(\sum W^m_i \sin, \sum W^m_i \cos)\text{)},\quad
+        S = \textstyle\sum_i W^c_i (\mathcal Z_i \ominus \hat z)(\cdot)^T + R,\quad
+        P_{xz} = \textstyle\sum_i W^c_i (\mathcal X_i - \hat x)(\mathcal Z_i \ominus \hat z)^T
+
+    and with the statistical linearisation :math:`H = P_{xz}^T P^{-1}`,
+    :math:`R_e = S - H P H^T`, :math:`K = P_{xz} S^{-1}` the Joseph form
+    :math:`P^+ = (I-KH)P(I-KH)^T + K R_e K^T` (equal to :math:`P - K S K^T`, but
+    PSD by construction).
+    """
+
+    name = "ukf"
+
+    def __init__(self, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0):
+        if not alpha > 0:
+            raise ValueError(f"UKF alpha must be > 0, got {alpha!r}")
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+
+    def weights(self, d: int):
+        """Mean and covariance weights (2d+1,) and the scaling ``d + lambda``."""
+        lam = self.alpha**2 * (d + self.kappa) - d
+        c = d + lam
+        if not c > 0:
+            raise ValueError(f"UKF parameters give d + lambda = {c} <= 0 for d = {d}")
+        wm = np.full(2 * d + 1, 0.5 / c)
+        wc = wm.copy()
+        wm[0] = lam / c
+        wc[0] = lam / c + 1.0 - self.alpha**2 + self.beta
+        return wm, wc, c
+
+    def sigma_points(self, x, P):
+        """Sigma points (2d+1, n, d) of rows (x, P), Merwe order (centre, +cols, -cols)."""
+        x, P = _as_batch(x, P)
+        d = x.shape[1]
+        _, _, c = self.weights(d)
+        L, _ = cholesky_with_jitter(c * P)
+        cols = np.swapaxes(L, -1, -2)  # cols[n, i] = i-th column of L
+        return np.concatenate([x[None], x[None] + np.moveaxis(cols, 1, 0), x[None] - np.moveaxis(cols, 1, 0)], 0)
+
+    def predict(self, motion, x, P, dt_s):
+        """Propagate through the (linear) motion model: exact, no sigma points needed."""
+        x, P = _as_batch(x, P)
+        return motion.predict(x, P, dt_s)
+
+    def _transform(self, meas, x, P, z):
+        n, d = x.shape
+        wm, wc, _ = self.weights(d)
+        X = self.sigma_points(x, P)  # (k, n, d)
+        Z = meas.h(X[..., :6])  # (k, n, dim)
+        angle_mask = np.asarray(getattr(meas, "angle_mask", np.zeros(Z.shape[-1], bool)), dtype=bool)
+        zhat = _circular_weighted_mean(Z, wm, angle_mask)
+        dZ = meas.residual(Z, zhat[None])
+        dX = X - x[None]
+        R = _broadcast_R(meas, n)
+        S = _sym(np.einsum("k,kni,knj->nij", wc, dZ, dZ) + R)
+        Pxz = np.einsum("k,kni,knj->nij", wc, dX, dZ)
+        y = meas.residual(np.asarray(z, dtype=float), zhat)
+        return y, S, Pxz
+
+    def innovation(self, meas, x, P, z):
+        """Wrapped innovation (n, dim) and its unscented covariance (n, dim, dim)."""
+        x, P = _as_batch(x, P)
+        y, S, _ = self._transform(meas, x, P, z)
+        return y, S
+
+    def update(self, meas, x, P, z) -> UpdateResult:
+        """Batched unscented update; see the class docstring."""
+        x, P = _as_batch(x, P)
+        d = x.shape[1]
+        y, S, Pxz = self._transform(meas, x, P, z)
+        L, jitter = cholesky_with_jitter(S)
+        S_used = S + jitter[:, None, None] * np.eye(S.shape[-1]) if jitter.any() else S
+        K = np.swapaxes(np.linalg.solve(S_used, np.swapaxes(Pxz, -1, -2)), -1, -2)
+        x_new = x + np.einsum("nij,nj->ni", K, y)
+        # Statistical linearisation H = Pxz^T P^-1 (P SPD after a predict), R_e = S - H P H^T.
+        LP, _ = cholesky_with_jitter(P)
+        Ht = np.linalg.solve(np.swapaxes(LP, -1, -2), np.linalg.solve(LP, Pxz))  # P^-1 Pxz
+        H = np.swapaxes(Ht, -1, -2)
+        Re = _sym(S_used - H @ Pxz)
+        IKH = np.eye(d) - K @ H
+        P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ Re @ np.swapaxes(K, -1, -2)
+        ll, nis = gaussian_log_likelihood(y, L)
+        return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
+
+
+FILTERS = {"ekf": EKF, "ukf": UKF}
+
+
+def filter_from_config(spec) -> Any:
+    """A filter from a name (``"ekf"``, ``"ukf"``) or ``{"name": "ukf", "alpha": ...}``.
+
+    Objects with ``update`` and ``predict`` are returned unchanged.
+    """
+    if hasattr(spec, "update") and hasattr(spec, "predict"):
+        return spec
+    if isinstance(spec, str):
+        name, params = spec, {}
+    elif isinstance(spec, dict):
+        params = dict(spec)
+        name = params.pop("name", params.pop("type", None))
+    else:
+        raise ValueError(f"filter config must be a name or a mapping, got {spec!r}")
+    key = str(name).lower()
+    if key not in FILTERS:
+        raise ValueError(f"unknown filter {name!r}; known: {sorted(FILTERS)}")
+    try:
+        return FILTERS[key](**params)
+    except TypeError as exc:
+        raise ValueError(f"bad parameters for filter {name!r}: {exc}") from None

@@ -1,0 +1,518 @@
+"""Motion models for the tracker, vectorised over tracks.
+
+Frame and units: local ENU metres about the site origin (x east, y north,
+z up), velocities m/s, accelerations m/s^2, time steps ``dt_s`` in seconds.
+Every model maps an ``(n,)`` array of time steps to ``(n, d, d)`` transition
+matrices ``F`` and exact discrete-time process-noise covariances ``Q`` (the
+integral of the continuous white noise through the model's own dynamics), so
+a whole set of tracks is predicted with one call and no Python loop per track.
+
+State layout: the first six components are always ``[e, n, u, ve, vn, vu]``
+(m, m/s); the constant-acceleration model appends ``[ae, an, au]`` (m/s^2).
+
+The IMM (:mod:`.imm`) runs over a :class:`ModeSet`: a tuple of 6-D models with
+a Markov mode-switching law (:func:`default_mode_set`: cruise, turn left, turn
+right, hover, manoeuvre).
+
+The equations of every model, with units, are in ``docs/tracking_models.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional, Protocol, Sequence, Tuple, Union, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "MotionModel",
+    "ConstantVelocity",
+    "ConstantAcceleration",
+    "CoordinatedTurn",
+    "NearHover",
+    "ModeSet",
+    "default_mode_set",
+    "motion_model_from_config",
+    "MOTION_MODELS",
+]
+
+
+@runtime_checkable
+class MotionModel(Protocol):
+    """What the filters need from a motion model.
+
+    ``transition(dt_s)`` and ``process_noise(dt_s)`` take an ``(n,)`` array of
+    time steps (s) and return ``(n, d, d)`` arrays; ``predict(x, P, dt_s)``
+    propagates ``(n, d)`` states and ``(n, d, d)`` covariances (ENU m, m/s).
+    """
+
+    name: str
+    state_dim: int
+
+    def transition(self, dt_s: np.ndarray) -> np.ndarray: ...
+
+    def process_noise(self, dt_s: np.ndarray) -> np.ndarray: ...
+
+    def predict(self, x: np.ndarray, P: np.ndarray, dt_s: np.ndarray) -> Tuple[np.ndarray, np.ndarray]: ...
+
+
+def _as_dt(dt_s) -> np.ndarray:
+    dt = np.atleast_1d(np.asarray(dt_s, dtype=float))
+    if dt.ndim != 1:
+        raise ValueError(f"dt_s must be a scalar or a 1-D array of seconds, got shape {dt.shape}")
+    return dt
+
+
+def linear_predict(F: np.ndarray, Q: np.ndarray, x: np.ndarray, P: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Kalman prediction ``x' = F x``, ``P' = F P F^T + Q`` for stacks of tracks.
+
+    ``F``, ``Q``, ``P``: (n, d, d); ``x``: (n, d). The result is symmetrised.
+    """
+    x_new = np.einsum("nij,nj->ni", F, x)
+    P_new = F @ P @ np.swapaxes(F, -1, -2) + Q
+    return x_new, 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
+
+
+def _kron_i3(blocks: np.ndarray) -> np.ndarray:
+    """(n, k, k) per-axis blocks -> (n, 3k, 3k) with the axes grouped [p(3), v(3), ...]."""
+    n, k, _ = blocks.shape
+    out = np.zeros((n, 3 * k, 3 * k))
+    for i in range(k):
+        for j in range(k):
+            for a in range(3):
+                out[:, 3 * i + a, 3 * j + a] = blocks[:, i, j]
+    return out
+
+
+class _LinearPredict:
+    """Shared default :meth:`predict` for models with linear dynamics."""
+
+    def predict(self, x, P, dt_s):
+        """Propagate ``x`` (n, d) and ``P`` (n, d, d) over ``dt_s`` (n,) seconds."""
+        dt = _as_dt(dt_s)
+        x = np.asarray(x, dtype=float)
+        if dt.shape[0] == 1 and x.shape[0] != 1:
+            dt = np.broadcast_to(dt, (x.shape[0],))
+        return linear_predict(self.transition(dt), self.process_noise(dt), x, np.asarray(P, dtype=float))
+
+
+@dataclass(frozen=True)
+class ConstantVelocity(_LinearPredict):
+    r"""Nearly constant velocity: white-noise acceleration of spectral density ``q_mps2``.
+
+    State ``[e, n, u, ve, vn, vu]`` (m, m/s); ``q_mps2`` is the acceleration
+    noise power spectral density in m^2/s^3 on each horizontal axis
+    (``q_vertical_mps2`` on the up axis, default the same).
+
+    .. math::
+
+        F = \begin{bmatrix} I_3 & \Delta t\, I_3 \\ 0 & I_3 \end{bmatrix},\qquad
+        Q = \begin{bmatrix} \tfrac{\Delta t^3}{3} & \tfrac{\Delta t^2}{2} \\
+                            \tfrac{\Delta t^2}{2} & \Delta t \end{bmatrix} \otimes \operatorname{diag}(q, q, q_z)
+    """
+
+    q_mps2: float = 1.0
+    q_vertical_mps2: Optional[float] = None
+    name: str = "cv"
+    state_dim: int = field(default=6, init=False)
+
+    def _q_axes(self) -> np.ndarray:
+        qz = self.q_mps2 if self.q_vertical_mps2 is None else self.q_vertical_mps2
+        return np.array([self.q_mps2, self.q_mps2, qz], dtype=float)
+
+    def transition(self, dt_s):
+        dt = _as_dt(dt_s)
+        F = np.broadcast_to(np.eye(6), (dt.shape[0], 6, 6)).copy()
+        for a in range(3):
+            F[:, a, 3 + a] = dt
+        return F
+
+    def process_noise(self, dt_s):
+        dt = _as_dt(dt_s)
+        q = self._q_axes()
+        Q = np.zeros((dt.shape[0], 6, 6))
+        for a in range(3):
+            Q[:, a, a] = q[a] * dt**3 / 3.0
+            Q[:, a, 3 + a] = Q[:, 3 + a, a] = q[a] * dt**2 / 2.0
+            Q[:, 3 + a, 3 + a] = q[a] * dt
+        return Q
+
+
+@dataclass(frozen=True)
+class ConstantAcceleration(_LinearPredict):
+    r"""Nearly constant acceleration (white-noise jerk), 9-D ``[p, v, a]``.
+
+    ``q_mps3`` is the jerk noise power spectral density (m^2/s^5), the same on
+    all three axes.
+
+    .. math::
+
+        F = \begin{bmatrix} 1 & \Delta t & \Delta t^2/2 \\ 0 & 1 & \Delta t \\ 0 & 0 & 1\end{bmatrix}\otimes I_3,\quad
+        Q = q \begin{bmatrix} \Delta t^5/20 & \Delta t^4/8 & \Delta t^3/6 \\
+                              \Delta t^4/8 & \Delta t^3/3 & \Delta t^2/2 \\
+                              \Delta t^3/6 & \Delta t^2/2 & \Delta t \end{bmatrix}\otimes I_3
+    """
+
+    q_mps3: float = 1.0
+    name: str = "ca"
+    state_dim: int = field(default=9, init=False)
+
+    def transition(self, dt_s):
+        dt = _as_dt(dt_s)
+        one = np.ones_like(dt)
+        zero = np.zeros_like(dt)
+        blocks = np.stack(
+            [np.stack([one, dt, 0.5 * dt**2], -1), np.stack([zero, one, dt], -1), np.stack([zero, zero, one], -1)], 1
+        )
+        return _kron_i3(blocks)
+
+    def process_noise(self, dt_s):
+        dt = _as_dt(dt_s)
+        d1, d2, d3, d4, d5 = dt, dt**2, dt**3, dt**4, dt**5
+        blocks = self.q_mps3 * np.stack(
+            [
+                np.stack([d5 / 20.0, d4 / 8.0, d3 / 6.0], -1),
+                np.stack([d4 / 8.0, d3 / 3.0, d2 / 2.0], -1),
+                np.stack([d3 / 6.0, d2 / 2.0, d1], -1),
+            ],
+            1,
+        )
+        return _kron_i3(blocks)
+
+
+def _sin_over_x(x):
+    """sin(x)/x, exact at 0."""
+    return np.sinc(x / np.pi)
+
+
+def _one_minus_cos_over_x2(x):
+    """(1 - cos x)/x^2 = sinc^2(x/2)/2, without cancellation near 0."""
+    s = np.sinc(x / (2.0 * np.pi))
+    return 0.5 * s * s
+
+
+def _x_minus_sin_over_x3(x):
+    """(x - sin x)/x^3, series below |x| = 1e-2 to avoid cancellation."""
+    x = np.asarray(x, dtype=float)
+    x2 = x * x
+    series = 1.0 / 6.0 - x2 / 120.0 + x2 * x2 / 5040.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        direct = (x - np.sin(x)) / (x2 * x)
+    return np.where(np.abs(x) < 1e-2, series, direct)
+
+
+@dataclass(frozen=True)
+class CoordinatedTurn(_LinearPredict):
+    r"""Horizontal coordinated turn at a fixed rate, constant velocity vertically.
+
+    ``omega_dps`` is the turn rate in degrees per second, positive for a
+    **right** (clockwise seen from above, compass heading increasing) turn;
+    :meth:`left` and :meth:`right` build the two IMM modes. With
+    :math:`w = -\omega` the counter-clockwise rate in the ENU (e, n) plane
+    (rad/s), :math:`S = \sin w\Delta t`, :math:`C = \cos w\Delta t`:
+
+    .. math::
+
+        \begin{bmatrix}e\\n\\v_e\\v_n\end{bmatrix}' =
+        \begin{bmatrix} 1 & 0 & S/w & -(1-C)/w \\ 0 & 1 & (1-C)/w & S/w \\
+                        0 & 0 & C & -S \\ 0 & 0 & S & C \end{bmatrix}
+        \begin{bmatrix}e\\n\\v_e\\v_n\end{bmatrix}
+
+    and ``u, vu`` follow the CV model. The process noise is the **exact**
+    discrete integral of isotropic horizontal white acceleration (spectral
+    density ``q_mps2``, m^2/s^3) through the rotating dynamics:
+
+    .. math::
+
+        Q_{pp} = q\,\frac{2(w\Delta t - S)}{w^3} I_2,\quad
+        Q_{vv} = q\,\Delta t\, I_2,\quad
+        Q_{pv} = \frac{q}{w}\begin{bmatrix} (1-C)/w & \Delta t - S/w \\ -(\Delta t - S/w) & (1-C)/w \end{bmatrix}
+
+    which tends to the CV blocks as :math:`w \to 0` (evaluated by series there).
+    """
+
+    omega_dps: float = 15.0
+    q_mps2: float = 1.0
+    q_vertical_mps2: Optional[float] = None
+    name: str = "ct"
+    state_dim: int = field(default=6, init=False)
+
+    @classmethod
+    def left(cls, rate_dps: float = 15.0, q_mps2: float = 1.0, **kw) -> "CoordinatedTurn":
+        """A left (anticlockwise seen from above) turn at ``rate_dps`` deg/s."""
+        return cls(omega_dps=-abs(rate_dps), q_mps2=q_mps2, name=kw.pop("name", "turn_left"), **kw)
+
+    @classmethod
+    def right(cls, rate_dps: float = 15.0, q_mps2: float = 1.0, **kw) -> "CoordinatedTurn":
+        """A right (clockwise seen from above) turn at ``rate_dps`` deg/s."""
+        return cls(omega_dps=abs(rate_dps), q_mps2=q_mps2, name=kw.pop("name", "turn_right"), **kw)
+
+    @property
+    def _w(self) -> float:
+        return -np.radians(self.omega_dps)
+
+    def transition(self, dt_s):
+        dt = _as_dt(dt_s)
+        w = self._w
+        x = w * dt
+        S_over_w = dt * _sin_over_x(x)  # sin(w dt)/w
+        omc_over_w = w * dt * dt * _one_minus_cos_over_x2(x)  # (1 - cos(w dt))/w
+        C, S = np.cos(x), np.sin(x)
+        F = np.broadcast_to(np.eye(6), (dt.shape[0], 6, 6)).copy()
+        F[:, 0, 3], F[:, 0, 4] = S_over_w, -omc_over_w
+        F[:, 1, 3], F[:, 1, 4] = omc_over_w, S_over_w
+        F[:, 3, 3], F[:, 3, 4] = C, -S
+        F[:, 4, 3], F[:, 4, 4] = S, C
+        F[:, 2, 5] = dt
+        return F
+
+    def process_noise(self, dt_s):
+        dt = _as_dt(dt_s)
+        q = self.q_mps2
+        qz = q if self.q_vertical_mps2 is None else self.q_vertical_mps2
+        w = self._w
+        x = w * dt
+        g = _x_minus_sin_over_x3(x)
+        qpp = q * 2.0 * dt**3 * g  # q 2 (w dt - sin w dt)/w^3
+        qpv_d = q * dt**2 * _one_minus_cos_over_x2(x)  # q (1 - cos)/w^2
+        qpv_o = q * w * dt**3 * g  # q (dt - sin/w)/w
+        Q = np.zeros((dt.shape[0], 6, 6))
+        Q[:, 0, 0] = Q[:, 1, 1] = qpp
+        Q[:, 3, 3] = Q[:, 4, 4] = q * dt
+        # Q_pv block (rows p, cols v) and its transpose.
+        Q[:, 0, 3] = Q[:, 1, 4] = qpv_d
+        Q[:, 0, 4] = qpv_o
+        Q[:, 1, 3] = -qpv_o
+        Q[:, 3:5, 0:2] = np.swapaxes(Q[:, 0:2, 3:5], -1, -2)
+        Q[:, 2, 2] = qz * dt**3 / 3.0
+        Q[:, 2, 5] = Q[:, 5, 2] = qz * dt**2 / 2.0
+        Q[:, 5, 5] = qz * dt
+        return Q
+
+
+def _ou_pos_integral(x):
+    """f(x) = x - 2(1 - e^-x) + (1 - e^-2x)/2 (the OU position variance / tau^3), series near 0."""
+    x = np.asarray(x, dtype=float)
+    series = x**3 / 3.0 - x**4 / 4.0 + 7.0 * x**5 / 60.0 - x**6 / 24.0 + 31.0 * x**7 / 2520.0
+    om = -np.expm1(-x)
+    direct = x - 2.0 * om + 0.5 * (-np.expm1(-2.0 * x))
+    return np.where(x < 1e-2, series, direct)
+
+
+@dataclass(frozen=True)
+class NearHover(_LinearPredict):
+    r"""Near-hover: Ornstein–Uhlenbeck velocity decaying to zero with time constant ``tau_s``.
+
+    On each axis :math:`\dot v = -v/\tau + w`, :math:`w` white with spectral
+    density ``q_mps2`` (m^2/s^3). With :math:`E = e^{-\Delta t/\tau}`:
+
+    .. math::
+
+        p' = p + \tau (1 - E)\, v,\qquad v' = E\, v
+
+        Q_{vv} = \tfrac{q\tau}{2}(1 - E^2),\quad Q_{pv} = \tfrac{q\tau^2}{2}(1 - E)^2,\quad
+        Q_{pp} = q\tau^2\left[\Delta t - 2\tau(1 - E) + \tfrac{\tau}{2}(1 - E^2)\right]
+
+    (exact; :math:`Q_{pp}` by series for :math:`\Delta t \ll \tau`). As
+    :math:`\tau \to \infty` it is the CV model.
+    """
+
+    tau_s: float = 2.0
+    q_mps2: float = 0.2
+    name: str = "hover"
+    state_dim: int = field(default=6, init=False)
+
+    def __post_init__(self):
+        if not self.tau_s > 0:
+            raise ValueError(f"NearHover.tau_s must be > 0 seconds, got {self.tau_s!r}")
+
+    def transition(self, dt_s):
+        dt = _as_dt(dt_s)
+        tau = self.tau_s
+        E = np.exp(-dt / tau)
+        F = np.broadcast_to(np.eye(6), (dt.shape[0], 6, 6)).copy()
+        for a in range(3):
+            F[:, a, 3 + a] = -tau * np.expm1(-dt / tau)
+            F[:, 3 + a, 3 + a] = E
+        return F
+
+    def process_noise(self, dt_s):
+        dt = _as_dt(dt_s)
+        tau, q = self.tau_s, self.q_mps2
+        x = dt / tau
+        om = -np.expm1(-x)  # 1 - E
+        om2 = -np.expm1(-2.0 * x)  # 1 - E^2
+        qvv = 0.5 * q * tau * om2
+        qpv = 0.5 * q * tau**2 * om * om
+        qpp = q * tau**3 * _ou_pos_integral(x)
+        Q = np.zeros((dt.shape[0], 6, 6))
+        for a in range(3):
+            Q[:, a, a] = qpp
+            Q[:, a, 3 + a] = Q[:, 3 + a, a] = qpv
+            Q[:, 3 + a, 3 + a] = qvv
+        return Q
+
+
+@dataclass(frozen=True)
+class ModeSet:
+    r"""The motion modes of an IMM and their Markov switching law.
+
+    ``models``: 6-D motion models, one per mode. The mode transition matrix
+    over a step of :math:`\Delta t` seconds is built from mean sojourn times
+    :math:`T_i` (s):
+
+    .. math::
+
+        \pi_{ii}(\Delta t) = e^{-\Delta t/T_i},\qquad
+        \pi_{ij}(\Delta t) = \frac{1 - \pi_{ii}}{M - 1}\ (j \ne i)
+
+    unless a fixed row-stochastic ``matrix`` (M, M) is given, which is then used
+    for every step regardless of :math:`\Delta t`.
+    """
+
+    models: Tuple[Any, ...]
+    sojourn_s: Tuple[float, ...] = ()
+    matrix: Optional[Tuple[Tuple[float, ...], ...]] = None
+    initial_probabilities: Optional[Tuple[float, ...]] = None
+    name: str = "imm"
+
+    def __post_init__(self):
+        models = tuple(self.models)
+        object.__setattr__(self, "models", models)
+        M = len(models)
+        if M < 1:
+            raise ValueError("ModeSet needs at least one motion model")
+        dims = {m.state_dim for m in models}
+        if len(dims) != 1:
+            raise ValueError(f"all IMM modes must share one state dimension, got {sorted(dims)}")
+        soj = tuple(float(s) for s in self.sojourn_s) or (5.0,) * M
+        if len(soj) != M or any(not s > 0 for s in soj):
+            raise ValueError(f"sojourn_s must give {M} positive times in seconds, got {soj}")
+        object.__setattr__(self, "sojourn_s", soj)
+        if self.matrix is not None:
+            Pi = np.asarray(self.matrix, dtype=float)
+            if Pi.shape != (M, M) or np.any(Pi < 0) or not np.allclose(Pi.sum(1), 1.0):
+                raise ValueError(f"matrix must be a row-stochastic ({M}, {M}) array, got {Pi.tolist()}")
+        mu0 = self.initial_probabilities
+        if mu0 is not None:
+            mu0 = np.asarray(mu0, dtype=float)
+            if mu0.shape != (M,) or np.any(mu0 < 0) or not np.isclose(mu0.sum(), 1.0):
+                raise ValueError(f"initial_probabilities must be {M} probabilities summing to 1")
+
+    @property
+    def state_dim(self) -> int:
+        return self.models[0].state_dim
+
+    @property
+    def mode_names(self) -> Tuple[str, ...]:
+        return tuple(m.name for m in self.models)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.models)
+
+    def initial_mu(self) -> np.ndarray:
+        """Prior mode probabilities (M,): the given ones, else uniform."""
+        M = self.n_modes
+        if self.initial_probabilities is None:
+            return np.full(M, 1.0 / M)
+        return np.asarray(self.initial_probabilities, dtype=float)
+
+    def transition_matrix(self, dt_s) -> np.ndarray:
+        """Mode transition matrices (n, M, M), rows: from-mode, columns: to-mode."""
+        dt = _as_dt(dt_s)
+        M = self.n_modes
+        if self.matrix is not None:
+            return np.broadcast_to(np.asarray(self.matrix, dtype=float), (dt.shape[0], M, M)).copy()
+        if M == 1:
+            return np.ones((dt.shape[0], 1, 1))
+        stay = np.exp(-np.abs(dt)[:, None] / np.asarray(self.sojourn_s)[None, :])  # (n, M)
+        Pi = np.repeat(((1.0 - stay) / (M - 1))[:, :, None], M, axis=2)
+        idx = np.arange(M)
+        Pi[:, idx, idx] = stay
+        return Pi
+
+
+def default_mode_set(
+    q_cruise_mps2: float = 0.5,
+    turn_rate_dps: float = 15.0,
+    q_turn_mps2: float = 1.0,
+    hover_tau_s: float = 2.0,
+    q_hover_mps2: float = 0.2,
+    q_manoeuvre_mps2: float = 20.0,
+    sojourn_s: Sequence[float] = (8.0, 4.0, 4.0, 6.0, 3.0),
+) -> ModeSet:
+    """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
+
+    Spectral densities in m^2/s^3, turn rate in deg/s, sojourn times in s.
+    """
+    return ModeSet(
+        models=(
+            ConstantVelocity(q_cruise_mps2, name="cruise"),
+            CoordinatedTurn.left(turn_rate_dps, q_turn_mps2),
+            CoordinatedTurn.right(turn_rate_dps, q_turn_mps2),
+            NearHover(hover_tau_s, q_hover_mps2),
+            ConstantVelocity(q_manoeuvre_mps2, name="manoeuvre"),
+        ),
+        sojourn_s=tuple(sojourn_s),
+    )
+
+
+def _build_imm(**kw) -> ModeSet:
+    modes = kw.pop("modes", None)
+    if modes is None:
+        return default_mode_set(**kw)
+    models = tuple(motion_model_from_config(m) for m in modes)
+    return ModeSet(
+        models=models,
+        sojourn_s=tuple(kw.pop("sojourn_s", ())),
+        matrix=kw.pop("matrix", None),
+        initial_probabilities=kw.pop("initial_probabilities", None),
+    )
+
+
+def _build_ct(**kw) -> CoordinatedTurn:
+    direction = kw.pop("direction", None)
+    if direction in ("left", "right"):
+        rate = abs(float(kw.pop("omega_dps", kw.pop("rate_dps", 15.0))))
+        return getattr(CoordinatedTurn, direction)(rate, **kw)
+    return CoordinatedTurn(**kw)
+
+
+MOTION_MODELS = {
+    "cv": ConstantVelocity,
+    "ca": ConstantAcceleration,
+    "ct": _build_ct,
+    "hover": NearHover,
+    "imm": _build_imm,
+}
+
+
+def motion_model_from_config(spec: Union[str, Mapping[str, Any], Any]):
+    """Build a motion model (or, for ``"imm"``, a :class:`ModeSet`) from a config entry.
+
+    ``spec`` is a name (``"cv"``, ``"ca"``, ``"ct"``, ``"hover"``, ``"imm"``) or
+    a mapping ``{"name": <name>, <constructor parameters>...}``, e.g.
+    ``{"name": "cv", "q_mps2": 2.0}``, ``{"name": "ct", "direction": "left",
+    "omega_dps": 10}``, ``{"name": "imm", "modes": ["cv", {"name": "hover"}],
+    "sojourn_s": [5, 5]}``. An object that already has ``state_dim`` is
+    returned unchanged. Errors name the bad key.
+    """
+    if hasattr(spec, "state_dim") and not isinstance(spec, Mapping):
+        return spec
+    if isinstance(spec, str):
+        name, params = spec, {}
+    elif isinstance(spec, Mapping):
+        params = dict(spec)
+        name = params.pop("name", params.pop("type", None))
+        if name is None:
+            raise ValueError(f"motion model config needs a 'name', got {dict(spec)!r}")
+    else:
+        raise ValueError(f"motion model config must be a name or a mapping, got {spec!r}")
+    key = str(name).lower()
+    if key not in MOTION_MODELS:
+        raise ValueError(f"unknown motion model {name!r}; known: {sorted(MOTION_MODELS)}")
+    try:
+        return MOTION_MODELS[key](**params)
+    except TypeError as exc:
+        raise ValueError(f"bad parameters for motion model {name!r}: {exc}") from None
