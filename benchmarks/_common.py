@@ -83,7 +83,7 @@ def scan_batches(detections: Iterable[Detection], period_s: float, t0_s: float |
     out: list[list[Detection]] = []
     cur_k = None
     for d in dets:
-        k = int(math.floor((d.t - start) / period_s + 1e-9))
+        k = math.floor((d.t - start) / period_s + 1e-9)
         if k != cur_k:
             out.append([])
             cur_k = k

@@ -17,9 +17,11 @@ and any unbiased single-scan estimator has ``Cov >= J^{-1}``; the RMSE bound
 is ``sqrt(trace J^{-1})``. Measurement kinds: azimuth (RF without elevation),
 azimuth + elevation (RF, acoustic), azimuth + elevation + range (radar),
 camera pixel (bbox centre through the pinhole model with distortion) and
-ADS-B position. For a static point the acoustic propagation delay does not
-change the geometry (the sound left the same point), so acoustic arrays count
-as az/el sensors here.
+ADS-B position. The Jacobians are those of the tracker's own measurement
+models (:mod:`droneshield.tracking.measurements`). For a static point the
+acoustic propagation delay does not change the geometry (the sound left the
+same point); along a moving trajectory (posterior bound) the delay model's
+velocity columns enter.
 
 Posterior bound over time
 -------------------------
@@ -58,6 +60,7 @@ __all__ = [
     "posterior_crlb",
     "sensor_sees",
     "single_scan_crlb",
+    "state_jacobian",
 ]
 
 DEFAULT_EXCLUDE = ("adsb",)  # ADS-B reports only cooperative aircraft, never a drone
@@ -84,71 +87,60 @@ def sensor_sees(sensor: Sensor, points_enu) -> np.ndarray:
     return ok
 
 
-def _kind(sensor: Sensor) -> str:
-    if sensor.type == "camera":
-        return "pixel"
-    if sensor.type == "adsb":
-        return "position"
-    if sensor.type == "radar" and sensor.sigma_range_m is not None:
-        return "azelrange" if sensor.sigma_el_deg is not None else "azrange"
-    return "azel" if sensor.sigma_el_deg is not None else "az"
+def _model(sensor: Sensor):
+    """The tracker's own measurement model of this sensor (same Jacobians as the filter uses).
+
+    Built from :mod:`droneshield.tracking.measurements` with the sensor's
+    sigmas, so the bound and the tracker share one code path: rf -> azimuth
+    (+ elevation), acoustic -> the propagation-delay az(/el) model, radar ->
+    az/el/range (az/range without elevation), camera -> bbox-centre pixels,
+    adsb -> ENU position.
+    """
+    from droneshield.tracking import measurements as M
+
+    pos = sensor.position_array
+    t = sensor.type
+    if t == "rf":
+        if sensor.sigma_el_deg is not None:
+            return M.AzElModel(pos, _need(sensor, "sigma_az_deg"), sensor.sigma_el_deg)
+        return M.AzimuthModel(pos, _need(sensor, "sigma_az_deg"))
+    if t == "acoustic":
+        c = sensor.speed_of_sound_mps
+        if sensor.sigma_el_deg is not None:
+            return M.AcousticAzElModel(pos, _need(sensor, "sigma_az_deg"), sensor.sigma_el_deg, c)
+        return M.AcousticAzimuthModel(pos, _need(sensor, "sigma_az_deg"), c)
+    if t == "radar":
+        s_r = _need(sensor, "sigma_range_m")
+        if sensor.sigma_el_deg is not None:
+            return M.AzElRangeModel(pos, _need(sensor, "sigma_az_deg"), sensor.sigma_el_deg, s_r)
+        return M.AzRangeModel(pos, _need(sensor, "sigma_az_deg"), s_r)
+    if t == "camera":
+        return M.CameraPixelModel(sensor.camera_model(), _need(sensor, "sigma_px"))
+    if t == "adsb":
+        return M.PositionModel(_need(sensor, "sigma_pos_m"))
+    raise ValueError(f"sensor {sensor.id!r} has unknown type {t!r}")
+
+
+def state_jacobian(sensor: Sensor, states_enu) -> np.ndarray:
+    """``dh/dx`` (n, dim, 6) of the sensor's measurement at ENU states [e, n, u, ve, vn, vu] (m, m/s); radians.
+
+    Velocity columns are non-zero only for the acoustic delay model.
+    """
+    x = np.atleast_2d(np.asarray(states_enu, dtype=float)).reshape(-1, 6)
+    return np.asarray(_model(sensor).jacobian(x), float).reshape(x.shape[0], -1, 6)
 
 
 def position_jacobian(sensor: Sensor, points_enu) -> np.ndarray:
-    """``dh/dp`` (n, dim, 3) of the sensor's measurement at ENU points; angles in radians.
-
-    Rows by kind: az (compass, ``atan2(de, dn)``), el (``atan2(du, rho)``),
-    range (m), pixels (u, v), position (e, n, u).
-    """
+    """``dh/dp`` (n, dim, 3) of the sensor's measurement at static ENU points (m); angles in radians."""
     p = _pos(points_enu)
-    kind = _kind(sensor)
-    if kind == "position":
-        return np.broadcast_to(np.eye(3), (p.shape[0], 3, 3)).copy()
-    if kind == "pixel":
-        return _pixel_jacobian(sensor, p)
-    d = p - sensor.position_array
-    de, dn, du = d[:, 0], d[:, 1], d[:, 2]
-    rho2 = de * de + dn * dn
-    rho = np.sqrt(rho2)
-    r2 = rho2 + du * du
-    r = np.sqrt(r2)
-    zero = np.zeros_like(de)
-    rows = [np.stack([dn / rho2, -de / rho2, zero], axis=1)]  # d az / d p (compass azimuth)
-    if kind in ("azel", "azelrange"):
-        rows.append(np.stack([-de * du / (rho * r2), -dn * du / (rho * r2), rho / r2], axis=1))
-    if kind in ("azrange", "azelrange"):
-        rows.append(d / r[:, None])
-    return np.stack(rows, axis=1)
-
-
-def _pixel_jacobian(sensor: Sensor, p: np.ndarray) -> np.ndarray:
-    """Central-difference Jacobian of the camera projection (distortion included), px per m."""
-    cam = sensor.camera_model()
-    r = np.linalg.norm(p - sensor.position_array, axis=1)
-    h = np.maximum(1e-4 * r, 1e-4)[:, None]
-    J = np.empty((p.shape[0], 2, 3))
-    for a in range(3):
-        e = np.zeros(3)
-        e[a] = 1.0
-        up, _ = cam.project(p + h * e)
-        dn, _ = cam.project(p - h * e)
-        J[:, :, a] = (up - dn) / (2.0 * h)
-    return J
+    x = np.concatenate([p, np.zeros_like(p)], axis=1)
+    return state_jacobian(sensor, x)[:, :, :3]
 
 
 def measurement_covariance(sensor: Sensor) -> np.ndarray:
-    """Measurement noise R (dim, dim) of the sensor, radians / metres / pixels, matching :func:`position_jacobian`."""
-    kind = _kind(sensor)
-    if kind == "position":
-        return np.eye(3) * _need(sensor, "sigma_pos_m") ** 2
-    if kind == "pixel":
-        return np.eye(2) * _need(sensor, "sigma_px") ** 2
-    sig = [np.radians(_need(sensor, "sigma_az_deg"))]
-    if kind in ("azel", "azelrange"):
-        sig.append(np.radians(sensor.sigma_el_deg))
-    if kind in ("azrange", "azelrange"):
-        sig.append(sensor.sigma_range_m)
-    return np.diag(np.square(sig))
+    """Measurement noise R (dim, dim) of the sensor (rad^2, m^2, px^2), matching :func:`position_jacobian`."""
+    R = np.asarray(_model(sensor).R(), float)
+    return R.reshape(-1, R.shape[-2], R.shape[-1])[0]
 
 
 def _need(sensor: Sensor, name: str) -> float:
@@ -284,8 +276,7 @@ def posterior_crlb(
         for s in sensors:
             if not sensor_sees(s, p)[0]:
                 continue
-            H = np.zeros((measurement_covariance(s).shape[0], 6))
-            H[:, :3] = position_jacobian(s, p)[0]
+            H = state_jacobian(s, X[k : k + 1])[0]
             w = s.p_detect if use_pd else 1.0
             J = J + w * H.T @ np.linalg.solve(measurement_covariance(s), H)
         J = 0.5 * (J + J.T)
