@@ -69,9 +69,12 @@ class FormatIssue:
 class FormatError(ValueError):
     """Raised where a file must be entirely valid (``site.json``); lists every issue."""
 
+    what = "format"
+
     def __init__(self, issues: Iterable[FormatIssue], source: str = ""):
         self.issues: list[FormatIssue] = list(issues)
-        head = f"{source}: {len(self.issues)} format error(s)" if source else f"{len(self.issues)} format error(s)"
+        head = f"{len(self.issues)} {self.what} error(s)"
+        head = f"{source}: {head}" if source else head
         super().__init__(head + "".join(f"\n  {i}" for i in self.issues))
 
 
