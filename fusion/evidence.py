@@ -1,0 +1,368 @@
+"""Per-track evidence R, A, V and C_context over a sliding window.
+
+Inputs are what the tracker and sensors produce: track snapshots
+(:class:`~droneshield.core.types.TrackState`, ENU m and m/s, with the ids of
+the detections used at each update), the detections themselves and the site.
+Nothing here reads ground truth.
+
+Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
+
+* ``n_m``: distinct detections of modality m that the tracker associated with
+  the track during the window ``[t - window_s, t]``;
+* ``e_m``: detections *expected* from the sensors of that type that covered the
+  track: :math:`e_m = \\sum_s P_{d,s} \\, \\tau_s / T_{scan,s}`, with
+  :math:`\\tau_s` the time (s) the track spent inside sensor s's coverage
+  (range <= ``max_range_m``; for a camera also inside the image) during the
+  window, evaluated on the snapshot times;
+* hit rate :math:`h_m = \\min(1, n_m / e_m)`;
+* per-detection drone likeness ``q``: the detection ``confidence``, except for a
+  camera class naming a non-drone (``bird``, ``aircraft``, ...) where it is
+  ``1 - confidence``;
+* :math:`E_m = \\bar q_m \\, h_m`.
+
+**Missing, not zero.** E_m is ``None`` (missing) when no sensor of that type
+covered the track long enough to expect a detection (``e_m < min_expected``
+and nothing was received), when every covering camera is blind (night without
+``night_vision``/``thermal`` in the sensor's ``extra``), and for RF when RF is
+silent: a frequency-hopping, encrypted or autonomous drone emits nothing the DF
+sensor can classify, so RF silence is the FHSS blind spot of the paper, not
+evidence of absence (``rf_silence_is_missing``, default True). Acoustic and
+camera silence inside coverage *is* evidence (E = 0). The reason for each
+missing modality is reported.
+
+Context C in [0, 1] (high = threatening):
+
+* **cooperative aircraft**: if the track used ADS-B detections, or an ADS-B
+  report in the window lies within ``adsb_gate_m`` of the track's position
+  propagated to the report time (and, with two or more reports of the same
+  ``icao24``, their velocity within ``adsb_velocity_gate_mps`` of the track's),
+  the track is a cooperative aircraft and C = 0;
+* otherwise :math:`C = (w_p c_p + w_a c_a + w_n c_n) / (w_p + w_a + w_n)`
+  over the parts that are known, with for the most threatened asset
+  :math:`c_p = \\exp(-d / L_p)` (d = distance outside the asset's radius, m),
+  :math:`c_a = \\mathrm{clip}(v_c / v_0, 0, 1)\\exp(-\\tau / \\tau_0)` (closing
+  speed :math:`v_c` m/s, time to the radius :math:`\\tau = d / v_c` s) and
+  :math:`c_n` = 1 at night, 0 by day (time of day from ``site.extra
+  ["time_of_day_h"]``, the local hour at t = 0; unknown -> that part dropped).
+  No assets and unknown time of day -> C is missing.
+"""
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from droneshield.core.types import Detection, Site, TrackState
+
+__all__ = [
+    "DRONE_CLASSES",
+    "NON_DRONE_CLASSES",
+    "EvidenceBuilder",
+    "EvidenceConfig",
+    "TrackEvidence",
+    "context_score",
+    "evidence_for_tracks",
+    "local_hour",
+]
+
+MODALITY_SENSOR_TYPE = {"rf": "rf", "acoustic": "acoustic", "visual": "camera"}
+SENSOR_TYPE_MODALITY = {v: k for k, v in MODALITY_SENSOR_TYPE.items()}
+
+#: Camera classes that mean "a drone" (confidence read as drone likeness).
+DRONE_CLASSES = frozenset({"drone", "uav", "quadcopter", "multirotor", "fixed-wing", "fixed_wing", "hexacopter"})
+#: Camera classes that name something else (drone likeness = 1 - confidence).
+NON_DRONE_CLASSES = frozenset({"bird", "aircraft", "airplane", "plane", "helicopter", "balloon", "clutter", "person"})
+
+
+@dataclass(frozen=True)
+class EvidenceConfig:
+    """Parameters of the evidence model (units in the names)."""
+
+    window_s: float = 10.0
+    min_expected: float = 1.0
+    rf_silence_is_missing: bool = True
+    proximity_scale_m: float = 300.0
+    closing_speed_scale_mps: float = 15.0
+    time_to_asset_scale_s: float = 60.0
+    context_part_weights: tuple[float, float, float] = (0.45, 0.35, 0.20)  # proximity, approach, night
+    night_hours: tuple[float, float] = (19.0, 6.0)  # [start, end) local hours, wrapping midnight
+    adsb_gate_m: float = 150.0
+    adsb_velocity_gate_mps: float = 25.0
+
+    def __post_init__(self):
+        if not self.window_s > 0:
+            raise ValueError(f"window_s must be > 0, got {self.window_s}")
+        if any(w < 0 for w in self.context_part_weights) or sum(self.context_part_weights) <= 0:
+            raise ValueError("context_part_weights must be >= 0 with a positive sum")
+
+
+@dataclass(frozen=True)
+class TrackEvidence:
+    """Evidence of one track at time ``t``: values in [0, 1] or None (missing).
+
+    ``missing`` maps each missing component to its reason; ``counts`` gives per
+    modality (received, expected) detections; ``cooperative`` is True when the
+    track is matched to an ADS-B aircraft.
+    """
+
+    t: float
+    track: Any
+    rf: float | None
+    acoustic: float | None
+    visual: float | None
+    context: float | None
+    missing: Mapping[str, str] = field(default_factory=dict)
+    counts: Mapping[str, tuple[int, float]] = field(default_factory=dict)
+    cooperative: bool = False
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {"rf": self.rf, "acoustic": self.acoustic, "visual": self.visual, "context": self.context}
+
+
+def local_hour(site: Site, t_s: float) -> float | None:
+    """Local hour of day [0, 24) at run time ``t_s`` (s), from ``site.extra['time_of_day_h']`` (hour at t=0)."""
+    h0 = site.extra.get("time_of_day_h") if site.extra else None
+    if h0 is None:
+        return None
+    return float((float(h0) + t_s / 3600.0) % 24.0)
+
+
+def _is_night(hour: float | None, night_hours: tuple[float, float]) -> bool | None:
+    if hour is None:
+        return None
+    start, end = night_hours
+    return (hour >= start or hour < end) if start > end else (start <= hour < end)
+
+
+def context_score(
+    position_enu_m: np.ndarray,
+    velocity_enu_mps: np.ndarray,
+    site: Site,
+    hour: float | None,
+    config: EvidenceConfig = EvidenceConfig(),
+) -> float | None:
+    """C_context in [0, 1] from proximity/closing speed to the site's assets and the hour.
+
+    ``position_enu_m`` / ``velocity_enu_mps``: (3,) ENU. See the module docstring for
+    the formula. Returns None when no part is known (no assets, hour unknown).
+    """
+    w_p, w_a, w_n = config.context_part_weights
+    num, den = 0.0, 0.0
+    if site.assets:
+        a = np.array([asset.position for asset in site.assets], dtype=float)  # (k, 3)
+        r = np.array([asset.radius_m for asset in site.assets], dtype=float)
+        rel = np.asarray(position_enu_m, float) - a
+        dist = np.linalg.norm(rel, axis=1)
+        d_out = np.maximum(dist - r, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v_close = -np.einsum("ij,j->i", rel, np.asarray(velocity_enu_mps, float)) / np.maximum(dist, 1e-9)
+            tau = np.where(v_close > 0, d_out / np.maximum(v_close, 1e-9), np.inf)
+        c_p = np.exp(-d_out / config.proximity_scale_m)
+        c_a = np.clip(v_close / config.closing_speed_scale_mps, 0.0, 1.0) * np.exp(-tau / config.time_to_asset_scale_s)
+        per_asset = (w_p * c_p + w_a * c_a) / max(w_p + w_a, 1e-12)
+        num += (w_p + w_a) * float(np.max(per_asset))
+        den += w_p + w_a
+    night = _is_night(hour, config.night_hours)
+    if night is not None:
+        num += w_n * float(night)
+        den += w_n
+    if den <= 0:
+        return None
+    return float(min(1.0, max(0.0, num / den)))
+
+
+def _covers(sensor, pos: np.ndarray) -> np.ndarray:
+    """Boolean (m,) whether sensor geometrically covers ENU points ``pos`` (m, 3)."""
+    rel = pos - sensor.position_array
+    ok = np.linalg.norm(rel, axis=1) <= sensor.max_range_m
+    if sensor.type == "camera" and sensor.intrinsics is not None and sensor.orientation is not None:
+        uv, in_front = sensor.camera_model().project(pos)
+        ok &= in_front & sensor.camera_model().in_image(np.nan_to_num(uv, nan=-1.0))
+    return ok
+
+
+def _drone_likeness(det: Detection) -> float:
+    c = float(det.confidence)
+    cls = (det.cls or "").strip().lower()
+    if cls in NON_DRONE_CLASSES:
+        return 1.0 - c
+    return c
+
+
+@dataclass
+class _TrackWindow:
+    snaps: deque[tuple[float, np.ndarray, np.ndarray, tuple[str, ...]]] = field(default_factory=deque)
+
+
+class EvidenceBuilder:
+    """Streaming evidence for many tracks.
+
+    ``EvidenceBuilder(site, detections, config)`` indexes the detections by id;
+    feed track snapshots in time order with :meth:`update` and get a
+    :class:`TrackEvidence` for each. Memory is bounded by the window.
+    """
+
+    def __init__(self, site: Site, detections: Iterable[Detection] = (), config: EvidenceConfig = EvidenceConfig()):
+        self.site = site
+        self.config = config
+        self._sensors = site.sensors_by_id()
+        self._det: dict[str, Detection] = {}
+        self._adsb: list = []  # (t, icao24, enu position)
+        self._windows: dict[Any, _TrackWindow] = {}
+        self._origin = None
+        if site.origin is not None:
+            from droneshield.core.frames import GeodeticOrigin
+
+            self._origin = GeodeticOrigin(*site.origin)
+        self.add_detections(detections)
+
+    # -- inputs ---------------------------------------------------------------
+    def add_detections(self, detections: Iterable[Detection]) -> None:
+        """Index detections by ``str(id)``; ADS-B reports are also kept for cooperative matching."""
+        for d in detections:
+            self._det[str(d.id)] = d
+            s = self._sensors.get(d.sensor)
+            if s is not None and s.type == "adsb":
+                p = self._adsb_position(d)
+                if p is not None:
+                    self._adsb.append((float(d.t), d.icao24 or d.callsign or str(d.id), p))
+        self._adsb.sort(key=lambda r: r[0])
+        self._adsb_t = np.array([r[0] for r in self._adsb])
+
+    def _adsb_position(self, d: Detection) -> np.ndarray | None:
+        if d.position is not None:
+            return np.asarray(d.position, float)
+        if d.lat is not None and d.lon is not None and self._origin is not None:
+            from droneshield.core.frames import geodetic_to_enu
+
+            return np.asarray(geodetic_to_enu(d.lat, d.lon, d.alt_m or 0.0, self._origin), float)
+        return None
+
+    def forget(self, track: Any) -> None:
+        self._windows.pop(track, None)
+
+    # -- evidence -------------------------------------------------------------
+    def update(self, snap: TrackState) -> TrackEvidence:
+        """Add snapshot ``snap`` (ENU m, m/s) to its track's window and return the evidence at ``snap.t``."""
+        cfg = self.config
+        win = self._windows.setdefault(snap.track, _TrackWindow())
+        t = float(snap.t)
+        pos = np.asarray(snap.position, float)
+        vel = np.asarray(snap.velocity, float)
+        win.snaps.append((t, pos, vel, tuple(str(i) for i in snap.detections)))
+        while win.snaps and win.snaps[0][0] < t - cfg.window_s:
+            win.snaps.popleft()
+
+        times = np.array([s[0] for s in win.snaps])
+        positions = np.stack([s[1] for s in win.snaps])
+        # Time each snapshot stands for: the interval since the previous one (first: 0).
+        dt = np.diff(times, prepend=times[0])
+
+        ids = {i for s in win.snaps for i in s[3]}
+        dets = [self._det[i] for i in ids if i in self._det]
+        by_mod: dict[str, list] = {m: [] for m in MODALITY_SENSOR_TYPE}
+        used_adsb = False
+        for d in dets:
+            s = self._sensors.get(d.sensor)
+            if s is None:
+                continue
+            if s.type == "adsb":
+                used_adsb = True
+            m = SENSOR_TYPE_MODALITY.get(s.type)
+            if m is not None:
+                by_mod[m].append(d)
+
+        hour = local_hour(self.site, t)
+        night = _is_night(hour, cfg.night_hours)
+        values: dict[str, float | None] = {}
+        missing: dict[str, str] = {}
+        counts: dict[str, tuple[int, float]] = {}
+        for m, stype in MODALITY_SENSOR_TYPE.items():
+            expected = 0.0
+            blind = 0
+            n_sensors = 0
+            for s in self.site.sensors:
+                if s.type != stype:
+                    continue
+                n_sensors += 1
+                if stype == "camera" and night and not (s.extra.get("night_vision") or s.extra.get("thermal")):
+                    blind += 1
+                    continue
+                cov = _covers(s, positions)
+                expected += s.p_detect * float(np.sum(dt[cov])) / max(s.scan_period_s, 1e-9)
+            received = by_mod[m]
+            counts[m] = (len(received), expected)
+            if not received:
+                if n_sensors == 0:
+                    missing[m] = "no sensor of this type"
+                elif blind == n_sensors:
+                    missing[m] = "night: camera blind"
+                elif expected < cfg.min_expected:
+                    missing[m] = "not in coverage"
+                elif m == "rf" and cfg.rf_silence_is_missing:
+                    missing[m] = "rf silent (FHSS/encrypted/no link)"
+                else:
+                    values[m] = 0.0
+                    continue
+                values[m] = None
+                continue
+            q = float(np.mean([_drone_likeness(d) for d in received]))
+            h = 1.0 if expected <= len(received) else len(received) / expected
+            values[m] = float(min(1.0, max(0.0, q * h)))
+
+        cooperative = used_adsb or self._adsb_match(t, pos, vel)
+        if cooperative:
+            values["context"] = 0.0
+        else:
+            values["context"] = context_score(pos, vel, self.site, hour, cfg)
+            if values["context"] is None:
+                missing["context"] = "no assets and unknown time of day"
+        return TrackEvidence(
+            t=t,
+            track=snap.track,
+            rf=values["rf"],
+            acoustic=values["acoustic"],
+            visual=values["visual"],
+            context=values["context"],
+            missing=missing,
+            counts=counts,
+            cooperative=bool(cooperative),
+        )
+
+    def _adsb_match(self, t: float, pos: np.ndarray, vel: np.ndarray) -> bool:
+        if not self._adsb:
+            return False
+        cfg = self.config
+        lo, hi = np.searchsorted(self._adsb_t, [t - cfg.window_s, t + 1e-9])
+        if hi <= lo:
+            return False
+        near: dict[str, list] = {}
+        for tr, key, p in self._adsb[lo:hi]:
+            pred = pos + vel * (tr - t)
+            if np.linalg.norm(p - pred) <= cfg.adsb_gate_m:
+                near.setdefault(key, []).append((tr, p))
+        for reports in near.values():
+            if len(reports) < 2:
+                return True
+            (t0, p0), (t1, p1) = reports[0], reports[-1]
+            if t1 - t0 <= 1e-6:
+                return True
+            v_report = (p1 - p0) / (t1 - t0)
+            if np.linalg.norm(v_report - vel) <= cfg.adsb_velocity_gate_mps:
+                return True
+        return False
+
+
+def evidence_for_tracks(
+    site: Site,
+    tracks: Sequence[TrackState],
+    detections: Iterable[Detection],
+    config: EvidenceConfig = EvidenceConfig(),
+) -> list:
+    """Batch helper: evidence for every snapshot of ``tracks`` (processed in time order)."""
+    builder = EvidenceBuilder(site, detections, config)
+    return [builder.update(s) for s in sorted(tracks, key=lambda s: float(s.t))]
+
+
