@@ -115,14 +115,29 @@ def cholesky_with_jitter(A: np.ndarray, rel_floor: float = 1e-12):
     return L, jitter
 
 
-def _solve_lower(L: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``L^-1 B`` for batched lower-triangular ``L`` (n, m, m) and ``B`` (n, m, k)."""
-    return np.linalg.solve(L, B)
+def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched matrix-vector product (matmul is much faster than einsum for small stacks)."""
+    return (A @ v[..., None])[..., 0]
 
 
-def gaussian_log_likelihood(y: np.ndarray, L: np.ndarray):
+def lower_inverse(L: np.ndarray) -> np.ndarray:
+    """Inverse of batched lower-triangular ``L`` (n, m, m) by forward substitution.
+
+    Loops over the (small) dimension m, vectorised over n; cheaper than a
+    batched LU solve for the 1-3 dimensional innovations of the tracker.
+    """
+    n, m = L.shape[0], L.shape[-1]
+    Linv = np.zeros_like(L)
+    eye = np.eye(m)
+    for i in range(m):
+        row = eye[i] - (L[:, i : i + 1, :i] @ Linv[:, :i, :])[:, 0, :] if i else np.broadcast_to(eye[0], (n, m))
+        Linv[:, i, :] = row / L[:, i, i : i + 1]
+    return Linv
+
+
+def gaussian_log_likelihood(y: np.ndarray, L: np.ndarray, Linv: np.ndarray | None = None):
     """Log N(y; 0, S) and NIS for innovations ``y`` (n, m) with ``S = L L^T``."""
-    w = _solve_lower(L, y[..., None])[..., 0]
+    w = _mv(lower_inverse(L) if Linv is None else Linv, y)
     nis = np.sum(w * w, -1)
     logdet = 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), -1)
     m = y.shape[-1]
@@ -197,12 +212,13 @@ class EKF:
         y, H, R, PHt, S = self._linearise(meas, x, P, z)
         L, jitter = cholesky_with_jitter(S)
         S_used = S + jitter[:, None, None] * np.eye(S.shape[-1]) if jitter.any() else S
-        # K = P H^T S^-1, from S K^T = H P (S symmetric).
-        K = np.swapaxes(np.linalg.solve(S_used, np.swapaxes(PHt, -1, -2)), -1, -2)
-        x_new = x + np.einsum("nij,nj->ni", K, y)
+        Linv = lower_inverse(L)
+        K = PHt @ (np.swapaxes(Linv, -1, -2) @ Linv)  # K = P H^T S^-1, S^-1 = L^-T L^-1
+        x_new = x + _mv(K, y)
         IKH = np.eye(d) - K @ H
-        P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-        ll, nis = gaussian_log_likelihood(y, L)
+        Kt = np.swapaxes(K, -1, -2)
+        P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ Kt
+        ll, nis = gaussian_log_likelihood(y, L, Linv)
         return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
 
 
@@ -301,16 +317,17 @@ class UKF:
         y, S, Pxz = self._transform(meas, x, P, z)
         L, jitter = cholesky_with_jitter(S)
         S_used = S + jitter[:, None, None] * np.eye(S.shape[-1]) if jitter.any() else S
-        K = np.swapaxes(np.linalg.solve(S_used, np.swapaxes(Pxz, -1, -2)), -1, -2)
-        x_new = x + np.einsum("nij,nj->ni", K, y)
+        Linv = lower_inverse(L)
+        K = Pxz @ (np.swapaxes(Linv, -1, -2) @ Linv)
+        x_new = x + _mv(K, y)
         # Statistical linearisation H = Pxz^T P^-1 (P SPD after a predict), R_e = S - H P H^T.
         LP, _ = cholesky_with_jitter(P)
-        Ht = np.linalg.solve(np.swapaxes(LP, -1, -2), np.linalg.solve(LP, Pxz))  # P^-1 Pxz
-        H = np.swapaxes(Ht, -1, -2)
+        LPinv = lower_inverse(LP)
+        H = np.swapaxes(np.swapaxes(LPinv, -1, -2) @ (LPinv @ Pxz), -1, -2)
         Re = _sym(S_used - H @ Pxz)
         IKH = np.eye(d) - K @ H
         P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ Re @ np.swapaxes(K, -1, -2)
-        ll, nis = gaussian_log_likelihood(y, L)
+        ll, nis = gaussian_log_likelihood(y, L, Linv)
         return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
 
 

@@ -68,7 +68,7 @@ def linear_predict(F: np.ndarray, Q: np.ndarray, x: np.ndarray, P: np.ndarray) -
 
     ``F``, ``Q``, ``P``: (n, d, d); ``x``: (n, d). The result is symmetrised.
     """
-    x_new = np.einsum("nij,nj->ni", F, x)
+    x_new = (F @ x[..., None])[..., 0]
     P_new = F @ P @ np.swapaxes(F, -1, -2) + Q
     return x_new, 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
 
