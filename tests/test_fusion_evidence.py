@@ -1,0 +1,129 @@
+"""Per-track evidence: hit rates, classes, missing modalities and context."""
+import numpy as np
+import pytest
+
+from droneshield.core.types import Asset, Detection, Intrinsics, Orientation, Sensor, Site, TrackState
+from droneshield.fusion.assess import assess_tracks
+from droneshield.fusion.evidence import EvidenceBuilder, EvidenceConfig, context_score
+
+COV = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
+
+
+def _site(time_of_day_h=12.0, assets=(Asset("hq", (0.0, 0.0, 0.0), 100.0),)):
+    cam = Sensor("cam", "camera", (0.0, 0.0, 2.0), orientation=Orientation(0.0, 5.0, 0.0),
+                 intrinsics=Intrinsics(1000.0, 1000.0, 640.0, 360.0, 1280, 720), sigma_px=2.0,
+                 p_detect=0.9, max_range_m=2000.0, scan_period_s=1.0)
+    rf = Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=2.0, p_detect=0.9, max_range_m=3000.0, scan_period_s=1.0)
+    ac = Sensor("ac1", "acoustic", (0.0, 0.0, 0.0), sigma_az_deg=3.0, sigma_el_deg=3.0, p_detect=0.8,
+                max_range_m=300.0, scan_period_s=1.0)
+    adsb = Sensor("adsb", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=10.0, max_range_m=50000.0)
+    return Site(sensors=(cam, rf, ac, adsb), assets=assets, extra={"time_of_day_h": time_of_day_h})
+
+
+def _flight(start, vel, n=11, dt=1.0, dets_per_step=()):
+    """Snapshots of a constant-velocity track and per-step detections from the given makers."""
+    snaps, dets = [], []
+    for k in range(n):
+        t = k * dt
+        p = tuple(float(v) for v in np.asarray(start) + np.asarray(vel) * t)
+        ids = []
+        for make in dets_per_step:
+            d = make(k, t, p)
+            if d is not None:
+                dets.append(d)
+                ids.append(d.id)
+        snaps.append(TrackState(t, 7, "confirmed", p, tuple(map(float, vel)), COV, tuple(ids), ()))
+    return snaps, dets
+
+
+def _rf(conf):
+    return lambda k, t, p: Detection(t, "rf1", f"rf{k}", confidence=conf, az_deg=0.0)
+
+
+def _ac(conf):
+    """Acoustic DOA when the drone is within the array's 300 m (the site's max_range_m)."""
+    return lambda k, t, p: (Detection(t, "ac1", f"ac{k}", confidence=conf, az_deg=0.0, el_deg=10.0)
+                            if np.linalg.norm(p) <= 300.0 else None)
+
+
+def _cam(conf, cls):
+    return lambda k, t, p: Detection(t, "cam", f"cam{k}", confidence=conf, bbox=(630, 350, 650, 370), cls=cls)
+
+
+def test_rf_hit_rate_and_confidence_make_r_and_far_acoustic_is_missing_not_zero():
+    site = _site()
+    snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_rf(0.9), _cam(0.8, "drone")])
+    b = EvidenceBuilder(site, dets, EvidenceConfig(window_s=10.0))
+    ev = [b.update(s) for s in snaps][-1]
+    # 11 RF detections, expected 0.9 * 10 s / 1 s = 9: hit rate capped at 1.
+    assert ev.rf == pytest.approx(0.9)
+    assert ev.visual == pytest.approx(0.8)
+    assert ev.acoustic is None and ev.missing["acoustic"] == "not in coverage"
+    assert ev.counts["rf"][1] == pytest.approx(9.0)
+
+
+def test_missed_detections_lower_evidence_by_the_hit_rate():
+    site = _site()
+    every_third = lambda k, t, p: Detection(t, "rf1", f"rf{k}", confidence=0.9, az_deg=0.0) if k % 3 == 0 else None  # noqa: E731
+    snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[every_third])
+    b = EvidenceBuilder(site, dets)
+    ev = [b.update(s) for s in snaps][-1]
+    assert ev.rf == pytest.approx(0.9 * 4 / 9.0)  # k = 0, 3, 6, 9 of 9 expected
+
+
+def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_missing():
+    site = _site()
+    snaps, dets = _flight((0, 1000, 60), (0, -8, 0), dets_per_step=[_cam(0.9, "bird")])
+    b = EvidenceBuilder(site, dets)
+    ev = [b.update(s) for s in snaps][-1]
+    assert ev.visual == pytest.approx(0.1)
+    assert ev.rf is None and "FHSS" in ev.missing["rf"]
+
+
+def test_camera_is_missing_at_night_and_silent_camera_by_day_is_zero_evidence():
+    snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_rf(0.9)])
+    b_night, b_day = EvidenceBuilder(_site(time_of_day_h=23.0), dets), EvidenceBuilder(_site(time_of_day_h=12.0), dets)
+    night = [b_night.update(s) for s in snaps][-1]
+    day = [b_day.update(s) for s in snaps][-1]
+    assert night.visual is None and night.missing["visual"].startswith("night")
+    assert day.visual == 0.0
+
+
+def test_context_rises_with_proximity_and_closing_speed():
+    site = _site(time_of_day_h=None)
+    far_leaving = context_score(np.array([0, 2000, 100.0]), np.array([0, 10, 0.0]), site, None)
+    far_closing = context_score(np.array([0, 2000, 100.0]), np.array([0, -20, 0.0]), site, None)
+    near_closing = context_score(np.array([0, 400, 100.0]), np.array([0, -20, 0.0]), site, None)
+    inside = context_score(np.array([0, 50, 30.0]), np.array([0, -5, 0.0]), site, None)
+    assert 0 <= far_leaving < far_closing < near_closing < inside <= 1
+    # Leaving, d = |p - a| - r outside the radius, hour unknown: C = w_p exp(-d/300) / (w_p + w_a), no approach part.
+    d = np.hypot(2000.0, 100.0) - 100.0
+    assert far_leaving == pytest.approx(0.45 * np.exp(-d / 300.0) / 0.80, rel=1e-9)
+    assert context_score(np.zeros(3), np.zeros(3), _site(time_of_day_h=None, assets=()), None) is None
+
+
+def test_track_matched_to_adsb_aircraft_is_cooperative_with_zero_context():
+    site = _site()
+    adsb = lambda k, t, p: Detection(t + 0.3, "adsb", f"a{k}", position=(p[0] + 20, p[1] - 3 + 0.3 * -60, p[2]), icao24="abc123")  # noqa: E731
+    snaps, _ = _flight((0, 3000, 600), (0, -60, 0), dets_per_step=[])
+    _, reports = _flight((0, 3000, 600), (0, -60, 0), dets_per_step=[adsb])
+    b = EvidenceBuilder(site, reports)
+    ev = [b.update(s) for s in snaps][-1]
+    assert ev.cooperative and ev.context == 0.0
+    # A drone 1 km from the aircraft is not matched.
+    snaps2, _ = _flight((1000, 3000, 100), (0, -60, 0))
+    b2 = EvidenceBuilder(site, reports)
+    ev2 = [b2.update(s) for s in snaps2][-1]
+    assert not ev2.cooperative and ev2.context > 0
+
+
+def test_assess_rows_say_what_was_renormalised_and_escalate_an_inbound_drone():
+    site = _site()
+    snaps, dets = _flight((0, 1200, 80), (0, -15, 0), n=75, dets_per_step=[_rf(0.95), _cam(0.9, "drone"), _ac(0.85)])
+    rows = assess_tracks(site, snaps, dets)
+    assert len(rows) == 75
+    first, last = rows[0], rows[-1]
+    assert last.evidence["acoustic"] is not None  # inside 300 m at the end
+    assert first.extra["fusion"]["renormalised_over"] == ["rf", "visual", "context"]
+    assert last.threat > first.threat
+    assert last.alert == "CRITICAL"
