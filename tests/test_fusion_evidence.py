@@ -1,15 +1,25 @@
 """Per-track evidence: hit rates, classes, missing modalities and context."""
 import numpy as np
 import pytest
-
-from droneshield.core.types import Asset, Detection, Intrinsics, Orientation, Sensor, Site, TrackState
+from droneshield.core.types import (
+    Asset,
+    Detection,
+    Intrinsics,
+    Orientation,
+    Sensor,
+    Site,
+    TrackState,
+)
 from droneshield.fusion.assess import assess_tracks
 from droneshield.fusion.evidence import EvidenceBuilder, EvidenceConfig, context_score
 
 COV = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
 
 
-def _site(time_of_day_h=12.0, assets=(Asset("hq", (0.0, 0.0, 0.0), 100.0),)):
+HQ = (Asset("hq", (0.0, 0.0, 0.0), 100.0),)
+
+
+def _site(time_of_day_h=12.0, assets=HQ):
     cam = Sensor("cam", "camera", (0.0, 0.0, 2.0), orientation=Orientation(0.0, 5.0, 0.0),
                  intrinsics=Intrinsics(1000.0, 1000.0, 640.0, 360.0, 1280, 720), sigma_px=2.0,
                  p_detect=0.9, max_range_m=2000.0, scan_period_s=1.0)
@@ -64,7 +74,7 @@ def test_rf_hit_rate_and_confidence_make_r_and_far_acoustic_is_missing_not_zero(
 
 def test_missed_detections_lower_evidence_by_the_hit_rate():
     site = _site()
-    every_third = lambda k, t, p: Detection(t, "rf1", f"rf{k}", confidence=0.9, az_deg=0.0) if k % 3 == 0 else None  # noqa: E731
+    every_third = lambda k, t, p: Detection(t, "rf1", f"rf{k}", confidence=0.9, az_deg=0.0) if k % 3 == 0 else None
     snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[every_third])
     b = EvidenceBuilder(site, dets)
     ev = [b.update(s) for s in snaps][-1]
@@ -104,7 +114,7 @@ def test_context_rises_with_proximity_and_closing_speed():
 
 def test_track_matched_to_adsb_aircraft_is_cooperative_with_zero_context():
     site = _site()
-    adsb = lambda k, t, p: Detection(t + 0.3, "adsb", f"a{k}", position=(p[0] + 20, p[1] - 3 + 0.3 * -60, p[2]), icao24="abc123")  # noqa: E731
+    adsb = lambda k, t, p: Detection(t + 0.3, "adsb", f"a{k}", position=(p[0] + 20, p[1] - 3 + 0.3 * -60, p[2]), icao24="abc123")
     snaps, _ = _flight((0, 3000, 600), (0, -60, 0), dets_per_step=[])
     _, reports = _flight((0, 3000, 600), (0, -60, 0), dets_per_step=[adsb])
     b = EvidenceBuilder(site, reports)
