@@ -1,0 +1,243 @@
+"""Tracker configuration and the registries of swappable components.
+
+:class:`TrackerConfig` is a frozen dataclass holding every tunable of the
+multi-target tracker with its default. It is built from a dict, a YAML/JSON
+file, or keyword overrides; unknown keys are an error that names them.
+
+Components are named in the config (``"motion": "imm"``, ``"filter": "ekf"``,
+``"associator": "gnn"``, ``"initiator": "auto"``) and resolved through small
+registries. An algorithm developer adds one by writing one class and naming
+it::
+
+    from droneshield.tracking.config import register
+
+    @register("associator", "nearest")
+    class NearestNeighbour:
+        def __init__(self, **params): ...
+        def associate(self, problem): ...
+
+after which ``{"associator": "nearest"}`` (or ``{"associator": {"name":
+"nearest", ...params}}``) selects it. Motion models and filters not found
+here are looked up in :func:`droneshield.tracking.motion.motion_model_from_config`
+and :func:`droneshield.tracking.filters.filter_from_config`.
+
+Units: seconds for every ``*_s`` key, metres for ``*_m``, m/s for ``*_mps``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, Mapping
+
+__all__ = [
+    "TrackerConfig",
+    "DEFAULT_CONFIRM",
+    "DEFAULT_DELETE",
+    "DEFAULT_INIT",
+    "REGISTRY",
+    "register",
+    "resolve",
+    "load_tracker_config",
+]
+
+DEFAULT_CONFIRM: Mapping[str, Any] = {
+    # M-of-N over detection opportunities (scans of a sensor that covers the track).
+    "m": 3,
+    "n": 5,
+    # Alternatively confirm when the log-likelihood-ratio score reaches this (None: use M-of-N).
+    "llr_confirm": None,
+}
+
+DEFAULT_DELETE: Mapping[str, Any] = {
+    # Confirmed track: deleted after this many consecutive missed opportunities ...
+    "max_misses": 6,
+    # ... or when no detection updated it for this long (covers silent sensors) ...
+    "max_coast_s": 6.0,
+    # ... or when its LLR score falls this far below its running maximum.
+    "llr_drop": 20.0,
+    # Tentative track: dropped when it can no longer reach M-of-N, or after this long without update.
+    "tentative_max_coast_s": 3.0,
+}
+
+DEFAULT_INIT: Mapping[str, Any] = {
+    # Passive bearings wait at most this long for partners from other sensors.
+    "window_s": 1.5,
+    # Distinct passive sensors that must agree before a triangulated track starts
+    # (ghost rejection); reduced to what covers the point when fewer sensors see it.
+    "min_sensors": 3,
+    # Largest target speed (m/s): sets the time-misalignment allowance of asynchronous bearings.
+    "max_speed_mps": 40.0,
+    # Prior on height above the site (m) for azimuth-only triangulation (height unobservable).
+    "height_prior_m": 60.0,
+    "height_sigma_m": 150.0,
+    # Prior 1-sigma of each velocity component of a new track (m/s).
+    "velocity_sigma_mps": 20.0,
+    # Chi-square probability of the consistency test of a candidate tuple.
+    "consistency_probability": 0.999,
+    # Unassociated bearings kept per sensor while waiting for partners.
+    "max_pending_per_sensor": 400,
+    # Range-parameterised initiation of a bearing only one sensor sees.
+    "range_parameterised": True,
+    "rp_hypotheses": 6,
+    "rp_min_range_m": 40.0,
+    # A lone bearing waits this long (s) before a range-parameterised group starts from it.
+    "rp_delay_s": 1.0,
+    # A hypothesis of a group is pruned when its score falls this far below the group's best.
+    "rp_prune_llr": 8.0,
+}
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Every tunable of :class:`droneshield.tracking.Tracker`, with defaults.
+
+    Components (name, ``{"name": ..., **params}`` dict, or an object):
+    ``motion``, ``filter``, ``associator``, ``initiator``.
+
+    Scalars: ``lag_s`` out-of-sequence window (s); ``gate_probability`` of the
+    chi-square gate; ``max_future_s`` how far ahead of the stream time a
+    detection may be (s); ``scan_tolerance_s`` detections of one sensor closer
+    than this in time form one scan; ``checkpoint_interval_s`` spacing of the
+    rollback checkpoints (s); ``max_unassociated_per_scan`` cap of detections
+    of one scan passed to initiation (the rest counted as ``clutter_flood``);
+    ``clutter_density_floor`` smallest false-alarm density used in the score,
+    as false alarms per scan per unit measurement volume (rad, m, px);
+    ``spatial_gate`` enable the coarse k-d tree gate; ``timing_window`` number of
+    recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
+    detection keys are remembered for duplicate detection.
+    """
+
+    motion: Any = "cv"
+    filter: Any = "ekf"
+    associator: Any = "gnn"
+    initiator: Any = "auto"
+    confirm: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_CONFIRM))
+    delete: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_DELETE))
+    init: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_INIT))
+    lag_s: float = 2.0
+    gate_probability: float = 0.999
+    max_future_s: float = 30.0
+    scan_tolerance_s: float = 1e-6
+    checkpoint_interval_s: float = 0.25
+    max_unassociated_per_scan: int = 200
+    clutter_density_floor: float = 1e-3
+    spatial_gate: bool = True
+    timing_window: int = 20000
+    duplicate_window_s: float = 10.0
+
+    def __post_init__(self):
+        for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):
+            given = dict(getattr(self, name) or {})
+            unknown = sorted(set(given) - set(defaults))
+            if unknown:
+                raise ValueError(f"tracker config: unknown {name} keys {unknown}; expected some of {sorted(defaults)}")
+            object.__setattr__(self, name, {**defaults, **given})
+        problems = []
+        if not 0.0 < float(self.gate_probability) < 1.0:
+            problems.append(f"gate_probability must be in (0, 1), got {self.gate_probability!r}")
+        if float(self.lag_s) < 0.0:
+            problems.append(f"lag_s must be >= 0, got {self.lag_s!r}")
+        if float(self.checkpoint_interval_s) <= 0.0:
+            problems.append(f"checkpoint_interval_s must be > 0, got {self.checkpoint_interval_s!r}")
+        c = self.confirm
+        if c["llr_confirm"] is None and not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
+            problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
+        if int(self.max_unassociated_per_scan) < 1:
+            problems.append("max_unassociated_per_scan must be >= 1")
+        if problems:
+            raise ValueError("tracker config: " + "; ".join(problems))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any] | None = None, **overrides) -> "TrackerConfig":
+        """Build from a mapping (e.g. parsed YAML) plus keyword overrides; unknown keys raise ValueError."""
+        merged = {**dict(d or {}), **overrides}
+        if "tracker" in merged and isinstance(merged["tracker"], Mapping) and len(merged) == 1:
+            merged = dict(merged["tracker"])  # a whole-project config file with a tracker: section
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(merged) - names)
+        if unknown:
+            raise ValueError(f"tracker config: unknown keys {unknown}; expected some of {sorted(names)}")
+        return cls(**merged)
+
+    def replace(self, **overrides) -> "TrackerConfig":
+        """A copy with some keys changed (nested dicts are merged onto the defaults)."""
+        return TrackerConfig.from_dict({**self.to_dict(), **overrides})
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain dict (components that are objects appear as their class name)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (str, int, float, bool, dict, type(None))) and not isinstance(v, Mapping):
+                v = type(v).__name__
+            out[f.name] = dict(v) if isinstance(v, Mapping) else v
+        return out
+
+
+def _read_config_file(path: str | Path) -> Mapping[str, Any]:
+    """Parse a YAML or JSON config file via the core loader when present."""
+    try:
+        from droneshield.core.config import load_config  # written by the formats engineer
+    except ImportError:
+        load_config = None
+    if load_config is not None:
+        return load_config(path)
+    text = Path(path).read_text()
+    if str(path).endswith(".json"):
+        return json.loads(text)
+    import yaml
+
+    return yaml.safe_load(text) or {}
+
+
+def load_tracker_config(config: Any = None, **overrides) -> TrackerConfig:
+    """A :class:`TrackerConfig` from None (defaults), a dict, a YAML/JSON path, or a config."""
+    if isinstance(config, TrackerConfig):
+        return config.replace(**overrides) if overrides else config
+    if config is None:
+        return TrackerConfig.from_dict({}, **overrides)
+    if isinstance(config, (str, Path)):
+        data = _read_config_file(config)
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{config}: tracker config must be a mapping, got {type(data).__name__}")
+        return TrackerConfig.from_dict(data, **overrides)
+    if isinstance(config, Mapping):
+        return TrackerConfig.from_dict(config, **overrides)
+    raise ValueError(f"tracker config must be None, a dict, a path or a TrackerConfig, got {type(config).__name__}")
+
+
+# kind -> name -> factory(**params)
+REGISTRY: Dict[str, Dict[str, Callable[..., Any]]] = {"motion": {}, "filter": {}, "associator": {}, "initiator": {}}
+
+
+def register(kind: str, name: str):
+    """Class decorator: make ``name`` selectable for component ``kind`` in configs."""
+    if kind not in REGISTRY:
+        raise ValueError(f"unknown component kind {kind!r}; expected one of {sorted(REGISTRY)}")
+
+    def deco(cls):
+        REGISTRY[kind][name] = cls
+        return cls
+
+    return deco
+
+
+def resolve(kind: str, spec: Any) -> Any:
+    """The component object for a config ``spec`` (a name, ``{"name": ..., **params}``, or an object)."""
+    if not isinstance(spec, (str, Mapping)):
+        return spec  # already an object
+    name, params = (spec, {}) if isinstance(spec, str) else (spec.get("name"), {k: v for k, v in spec.items() if k != "name"})
+    table = REGISTRY[kind]
+    if name in table:
+        return table[name](**params)
+    if kind == "motion":
+        from .motion import motion_model_from_config
+
+        return motion_model_from_config(spec)
+    if kind == "filter":
+        from .filters import filter_from_config
+
+        return filter_from_config(spec)
+    raise ValueError(f"unknown {kind} {name!r}; registered: {sorted(table)}")

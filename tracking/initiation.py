@@ -1,0 +1,607 @@
+"""Track initiation: triangulation of passive bearings, ghost rejection,
+range-parameterised and single-point initiation.
+
+Frame and units: ENU metres about the site origin; angles in radians inside
+the kernels (azimuth a compass bearing, clockwise from north); times in s.
+
+How a new track starts, by what sees it:
+
+* **Radar** (az/el/range) and **ADS-B** (position): one detection gives a
+  position with a covariance (the Jacobian of the polar-to-ENU map for radar);
+  the velocity prior is wide (``velocity_sigma_mps`` per axis).
+* **Passive bearings** (RF azimuth-only, acoustic az/el, camera bbox centre):
+  unassociated bearings wait up to ``window_s`` for partners from other
+  sensors. When a scan brings new ones:
+
+  1. every new bearing is intersected with every waiting bearing of another
+     sensor in the horizontal plane (two azimuth lines meet in one point;
+     the height comes from elevations when present, else from a prior);
+  2. each candidate point is tested against the nearest bearing of every
+     other sensor that covers it (chi-square on the angle residual, with the
+     time misalignment of asynchronous sensors and the acoustic propagation
+     delay allowed for as extra angle variance), and scored by the
+     log-likelihood ratio of "target" against "clutter", a covering sensor
+     without a matching bearing counting :math:`\\ln(1 - P_D)` — so a ghost
+     intersection of two sensors' lines is penalised by the third;
+  3. candidates supported by at least ``min_sensors`` distinct sensors (or by
+     all sensors covering the point when fewer) are chosen greedily in order
+     of score, each bearing used at most once: an approximate S-D assignment;
+  4. each chosen tuple is refined by Gauss–Newton on the real measurement
+     models (:func:`droneshield.tracking.measurements.measurement_for`, so the
+     acoustic emission-time geometry is exact) over a 6-D state at the newest
+     bearing's time, with a velocity prior (and a height prior when no
+     sensor measures elevation); the covariance is the inverse of the
+     Gauss–Newton information, and a final chi-square test on the residuals
+     rejects inconsistent tuples.
+
+* **One passive sensor only**: a bearing direction that stays unexplained
+  for ``rp_delay_s`` starts a *range-parameterised* group: ``rp_hypotheses``
+  tracks along the ray at geometrically spaced ranges (Peach's RP-EKF), each
+  with an along-ray sigma covering the gap to its neighbours. The tracker
+  updates every member with the sensor's bearings, prunes members whose
+  score falls ``rp_prune_llr`` below the group's best once other sensors
+  see the target, and releases the last member as an ordinary track.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, List, Mapping, Protocol, Sequence, Tuple
+
+import numpy as np
+from scipy.stats import chi2
+
+from droneshield.core.types import Detection, Sensor, Site
+
+from .config import DEFAULT_INIT, register
+
+__all__ = [
+    "NewTrack",
+    "Initiator",
+    "AutoInitiator",
+    "triangulate",
+    "single_point",
+    "bearing_of",
+    "PASSIVE_TYPES",
+]
+
+PASSIVE_TYPES = ("rf", "acoustic", "camera")
+_TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class NewTrack:
+    """A proposed track: ENU state ``x`` (6,) [e, n, u, ve, vn, vu] (m, m/s) at time ``t`` (s)
+    with covariance ``P`` (6, 6); the detections that started it; ``group`` >= 0 marks
+    the members of one range-parameterised group."""
+
+    t: float
+    x: np.ndarray
+    P: np.ndarray
+    detections: Tuple[Detection, ...]
+    group: int = -1
+
+    @property
+    def sensors(self) -> Tuple[str, ...]:
+        return tuple(sorted({d.sensor for d in self.detections}))
+
+
+class Initiator(Protocol):
+    """Proposes new tracks from the detections no track took.
+
+    ``propose`` is called once per scan, in time order, with that scan's
+    unassociated detections (all of one sensor, time ``t_s``); it may keep
+    state between calls (e.g. waiting bearings). For out-of-sequence rollback
+    the tracker saves and restores that state with ``snapshot()`` /
+    ``restore(s)`` when present, else with :func:`copy.deepcopy`.
+    """
+
+    def propose(self, t_s: float, detections: Sequence[Detection]) -> List[NewTrack]: ...
+
+
+# ---------------------------------------------------------------------------
+# Geometry kernels
+# ---------------------------------------------------------------------------
+
+
+def bearing_of(sensor: Sensor, det: Detection):
+    """(az_rad, el_rad or nan, sigma_az_rad, sigma_el_rad or nan) of a passive detection.
+
+    Camera detections are turned into a line of sight through the bbox centre
+    (distortion included); their angular sigma is ``sigma_px / fx``.
+    """
+    if sensor.type == "camera":
+        cam = sensor.camera_model()
+        ray = cam.back_project(np.asarray(det.bbox_centre, float))
+        az = float(np.arctan2(ray[0], ray[1])) % _TWO_PI
+        el = float(np.arcsin(np.clip(ray[2], -1.0, 1.0)))
+        sig_px = det.sigma_px if det.sigma_px is not None else (sensor.sigma_px if sensor.sigma_px is not None else 2.0)
+        s = float(sig_px) / float(sensor.intrinsics.fx)
+        return az, el, s, s
+    az = np.radians(float(det.az_deg)) % _TWO_PI
+    sa = det.sigma_az_deg if det.sigma_az_deg is not None else sensor.sigma_az_deg
+    sa = np.radians(float(sa if sa is not None else 2.0))
+    if det.el_deg is None or (not sensor.measures_elevation and det.sigma_el_deg is None):
+        return az, np.nan, sa, np.nan
+    se = det.sigma_el_deg if det.sigma_el_deg is not None else sensor.sigma_el_deg
+    return az, np.radians(float(det.el_deg)), sa, np.radians(float(se if se is not None else 2.0))
+
+
+def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, origin=None):
+    """Position and 6x6 covariance from one radar (az/el/range) or ADS-B detection.
+
+    Radar: :math:`p = s + r\\,[\\sin a\\cos e, \\cos a\\cos e, \\sin e]`, covariance
+    :math:`J\\,\\mathrm{diag}(\\sigma_r^2, \\sigma_a^2, \\sigma_e^2)\\,J^T` with
+    :math:`J = \\partial p / \\partial(r, a, e)`. ADS-B: the reported ENU position
+    (or lat/lon/alt converted about the site origin) with ``sigma_pos_m``.
+    Velocity: zero mean, ``velocity_sigma_mps`` per axis. Returns (x (6,), P (6, 6)).
+    """
+    P = np.zeros((6, 6))
+    P[3:, 3:] = np.eye(3) * velocity_sigma_mps**2
+    x = np.zeros(6)
+    if sensor.type == "radar":
+        a, e, r = np.radians(float(det.az_deg)), np.radians(float(det.el_deg or 0.0)), float(det.range_m)
+        sa, ca, se, ce = np.sin(a), np.cos(a), np.sin(e), np.cos(e)
+        u = np.array([sa * ce, ca * ce, se])
+        J = np.column_stack([u, r * np.array([ca * ce, -sa * ce, 0.0]), r * np.array([-sa * se, -ca * se, ce])])
+        sr = det.sigma_range_m if det.sigma_range_m is not None else (sensor.sigma_range_m or 5.0)
+        s_a = det.sigma_az_deg if det.sigma_az_deg is not None else (sensor.sigma_az_deg or 1.0)
+        s_e = det.sigma_el_deg if det.sigma_el_deg is not None else (sensor.sigma_el_deg or 1.0)
+        D = np.diag([float(sr) ** 2, np.radians(float(s_a)) ** 2, np.radians(float(s_e)) ** 2])
+        x[:3] = sensor.position_array + r * u
+        P[:3, :3] = J @ D @ J.T
+    elif sensor.type == "adsb":
+        if det.position is not None:
+            x[:3] = np.asarray(det.position, float)
+        else:
+            if origin is None:
+                raise ValueError(f"ADS-B detection {det.id!r} has lat/lon but the site has no origin")
+            from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
+
+            x[:3] = geodetic_to_enu(det.lat, det.lon, det.alt_m, GeodeticOrigin(*origin))
+        sp = det.sigma_pos_m if det.sigma_pos_m is not None else (sensor.sigma_pos_m or 10.0)
+        P[:3, :3] = np.eye(3) * float(sp) ** 2
+    else:
+        raise ValueError(f"single-point initiation needs a radar or adsb sensor, got {sensor.type!r}")
+    return x, P
+
+
+def _cv_transition(dt: float) -> np.ndarray:
+    F = np.eye(6)
+    F[:3, 3:] = np.eye(3) * dt
+    return F
+
+
+def triangulate(
+    site: Site,
+    detections: Sequence[Detection],
+    t_ref_s: float,
+    x0: np.ndarray | None = None,
+    velocity_sigma_mps: float = 20.0,
+    height_prior: Tuple[float, float] | None = None,
+    iterations: int = 10,
+):
+    """Least-squares intersection of lines of sight, by Gauss–Newton on the measurement models.
+
+    Estimates the 6-D ENU state ``x = [p, v]`` at ``t_ref_s`` from detections of
+    several sensors (possibly at different times: the state at detection time
+    :math:`t_k` is :math:`F(t_k - t_{ref})\\,x`, constant velocity), minimising
+
+    .. math::  \\sum_k r_k^T R_k^{-1} r_k + v^T v / \\sigma_v^2
+               \\;[+ (u - u_0)^2/\\sigma_u^2],\\quad r_k = z_k \\ominus h_k(F_k x)
+
+    (angles wrapped). Acoustic detections use the emission-time model of
+    :mod:`.measurements`. ``height_prior`` ``(u0_m, sigma_m)`` is added when
+    given (azimuth-only sets leave the height unobservable).
+
+    Returns ``(x, P, chi2_value, dof)``: the estimate, its covariance (inverse
+    Gauss–Newton information, priors included), the measurement part of the
+    cost at the solution and its degrees of freedom (sum of measurement
+    dimensions minus 3).
+    """
+    from .measurements import measurement_for
+
+    sensors = site.sensors_by_id()
+    models = []
+    for det in detections:
+        model, z = measurement_for(sensors[det.sensor], [det])
+        models.append((model, np.asarray(z, float).reshape(1, -1), _cv_transition(float(det.t) - t_ref_s)))
+    x = np.zeros(6) if x0 is None else np.array(x0, float)
+    prior_info = np.zeros((6, 6))
+    prior_info[3:, 3:] = np.eye(3) / velocity_sigma_mps**2
+    prior_mean = np.zeros(6)
+    if height_prior is not None:
+        prior_info[2, 2] = 1.0 / height_prior[1] ** 2
+        prior_mean[2] = height_prior[0]
+    cost = np.inf
+    info = prior_info
+    for _ in range(iterations):
+        info = prior_info.copy()
+        grad = prior_info @ (prior_mean - x)
+        cost = 0.0
+        for model, z, F in models:
+            xk = (F @ x)[None, :]
+            r = model.residual(z, model.h(xk))[0]
+            H = model.jacobian(xk)[0] @ F
+            Rm = np.asarray(model.R(), float)
+            Rm = Rm[0] if Rm.ndim == 3 else Rm
+            Ri = np.linalg.inv(Rm)
+            info += H.T @ Ri @ H
+            grad += H.T @ Ri @ r
+            cost += float(r @ Ri @ r)
+        step = np.linalg.solve(info, grad)
+        x = x + step
+        if np.all(np.abs(step[:3]) < 1e-4):
+            break
+    # Final cost at the solution.
+    cost = 0.0
+    info = prior_info.copy()
+    dof = -3
+    for model, z, F in models:
+        xk = (F @ x)[None, :]
+        r = model.residual(z, model.h(xk))[0]
+        H = model.jacobian(xk)[0] @ F
+        Rm = np.asarray(model.R(), float)
+        Rm = Rm[0] if Rm.ndim == 3 else Rm
+        Ri = np.linalg.inv(Rm)
+        info += H.T @ Ri @ H
+        cost += float(r @ Ri @ r)
+        dof += len(r)
+    P = np.linalg.inv(info)
+    return x, 0.5 * (P + P.T), cost, dof
+
+
+# ---------------------------------------------------------------------------
+# The default initiator
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class _Pending:
+    """Waiting passive bearings, as parallel arrays (plus the detections)."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    az: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    el: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sig_az: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sig_el: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sensor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    dets: list = field(default_factory=list)
+
+    def take(self, keep: np.ndarray) -> "_Pending":
+        idx = np.flatnonzero(keep)
+        return _Pending(self.t[idx], self.az[idx], self.el[idx], self.sig_az[idx], self.sig_el[idx], self.sensor[idx], [self.dets[i] for i in idx])
+
+    def concat(self, other: "_Pending") -> "_Pending":
+        return _Pending(
+            np.concatenate([self.t, other.t]),
+            np.concatenate([self.az, other.az]),
+            np.concatenate([self.el, other.el]),
+            np.concatenate([self.sig_az, other.sig_az]),
+            np.concatenate([self.sig_el, other.sig_el]),
+            np.concatenate([self.sensor, other.sensor]),
+            self.dets + other.dets,
+        )
+
+    def __len__(self):
+        return len(self.t)
+
+
+@register("initiator", "auto")
+class AutoInitiator:
+    """The default initiator: single-point for radar/ADS-B, triangulation with ghost
+    rejection for passive bearings, range-parameterised groups for lone bearings.
+
+    Parameters are the ``init`` keys of the tracker config (see
+    :data:`droneshield.tracking.config.DEFAULT_INIT`); the tracker passes the
+    site and each sensor's false-alarm density. ``stats`` counts what it did.
+    """
+
+    def __init__(self, site: Site | None = None, clutter_density: Mapping[str, float] | None = None, **params):
+        unknown = sorted(set(params) - set(DEFAULT_INIT))
+        if unknown:
+            raise ValueError(f"AutoInitiator: unknown parameters {unknown}")
+        self.p = {**DEFAULT_INIT, **params}
+        self.site = site
+        self.clutter_density = dict(clutter_density or {})
+        self.pending = _Pending()
+        self._next_group = 0
+        self.stats = {"triangulated": 0, "single_point": 0, "rp_groups": 0, "rejected_tuples": 0, "pending_overflow": 0}
+        if site is not None:
+            self.bind(site, clutter_density)
+
+    def bind(self, site: Site, clutter_density: Mapping[str, float] | None = None):
+        """Attach the site (sensor geometry) and per-sensor clutter densities."""
+        self.site = site
+        self.clutter_density = dict(clutter_density or self.clutter_density)
+        self._sensors = list(site.sensors)
+        self._index = {s.id: i for i, s in enumerate(self._sensors)}
+        self._pos = np.array([s.position for s in self._sensors], float).reshape(-1, 3)
+        self._pd = np.array([s.p_detect for s in self._sensors], float)
+        self._maxr = np.array([s.max_range_m for s in self._sensors], float)
+        self._last_seen = np.full(len(self._sensors), -np.inf)
+
+    # -- rollback support ----------------------------------------------------
+    def snapshot(self):
+        return (self.pending, self._next_group, self._last_seen.copy())
+
+    def restore(self, s):
+        self.pending, self._next_group, last = s
+        self._last_seen = last.copy()
+
+    # -- main entry ----------------------------------------------------------
+    def propose(self, t_s: float, detections: Sequence[Detection]) -> List[NewTrack]:
+        """New tracks from one scan's unassociated detections at ``t_s`` (s)."""
+        out: List[NewTrack] = []
+        p = self.p
+        passive = []
+        for det in detections:
+            s = self._sensors[self._index[det.sensor]]
+            if s.type in ("radar", "adsb"):
+                x, P = single_point(s, det, p["velocity_sigma_mps"], self.site.origin)
+                out.append(NewTrack(float(det.t), x, P, (det,)))
+                self.stats["single_point"] += 1
+            elif s.type in PASSIVE_TYPES:
+                passive.append(det)
+        if detections:
+            self._last_seen[self._index[detections[0].sensor]] = t_s
+        # Drop bearings that waited too long.
+        if len(self.pending):
+            self.pending = self.pending.take(self.pending.t >= t_s - p["window_s"])
+        if passive:
+            new = self._as_pending(passive)
+            used_new, used_old, tracks = self._triangulate_new(t_s, new)
+            out.extend(tracks)
+            if len(self.pending):
+                self.pending = self.pending.take(~used_old)
+            new = new.take(~used_new)
+            if p["range_parameterised"] and len(new):
+                started, consumed_old, rp_tracks = self._range_parameterised(t_s, new)
+                out.extend(rp_tracks)
+                if len(self.pending):
+                    self.pending = self.pending.take(~consumed_old)
+                new = new.take(~started)
+            self.pending = self.pending.concat(new)
+            self._cap_pending()
+        return out
+
+    def _as_pending(self, dets: Sequence[Detection]) -> _Pending:
+        rows = [bearing_of(self._sensors[self._index[d.sensor]], d) for d in dets]
+        arr = np.array(rows, float).reshape(-1, 4)
+        return _Pending(
+            np.array([float(d.t) for d in dets]),
+            arr[:, 0],
+            arr[:, 1],
+            arr[:, 2],
+            arr[:, 3],
+            np.array([self._index[d.sensor] for d in dets], dtype=np.int64),
+            list(dets),
+        )
+
+    def _cap_pending(self):
+        cap = int(self.p["max_pending_per_sensor"])
+        counts = np.bincount(self.pending.sensor, minlength=len(self._sensors))
+        if np.all(counts <= cap):
+            return
+        keep = np.ones(len(self.pending), bool)
+        for s in np.flatnonzero(counts > cap):
+            idx = np.flatnonzero(self.pending.sensor == s)
+            newest = idx[np.argsort(self.pending.t[idx], kind="stable")][-cap:]
+            drop = np.setdiff1d(idx, newest)
+            keep[drop] = False
+        self.stats["pending_overflow"] += int((~keep).sum())
+        self.pending = self.pending.take(keep)
+
+    # -- passive triangulation ----------------------------------------------
+    def _triangulate_new(self, t_s: float, new: _Pending):
+        p = self.p
+        old = self.pending
+        used_new = np.zeros(len(new), bool)
+        used_old = np.zeros(len(old), bool)
+        allb = old.concat(new)  # old first; new bearings are indices len(old)...
+        n_old = len(old)
+        # 1. pairwise horizontal intersections: new x all (other sensors).
+        ia = np.repeat(np.arange(len(new)) + n_old, len(allb))
+        ib = np.tile(np.arange(len(allb)), len(new))
+        ok = allb.sensor[ia] != allb.sensor[ib]
+        # each new-new pair once
+        ok &= ~((ib >= n_old) & (ib <= ia))
+        ia, ib = ia[ok], ib[ok]
+        if len(ia) == 0:
+            return used_new, used_old, []
+        sa, sb = self._pos[allb.sensor[ia]], self._pos[allb.sensor[ib]]
+        ua = np.stack([np.sin(allb.az[ia]), np.cos(allb.az[ia])], -1)
+        ub = np.stack([np.sin(allb.az[ib]), np.cos(allb.az[ib])], -1)
+        d = sb[:, :2] - sa[:, :2]
+        cross_ab = ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ra = (d[:, 0] * ub[:, 1] - d[:, 1] * ub[:, 0]) / cross_ab
+            rb = (d[:, 0] * ua[:, 1] - d[:, 1] * ua[:, 0]) / cross_ab
+        good = (np.abs(cross_ab) > np.sin(np.radians(2.0))) & (ra > 1.0) & (rb > 1.0)
+        good &= (ra <= self._maxr[allb.sensor[ia]]) & (rb <= self._maxr[allb.sensor[ib]])
+        ia, ib, ra, rb, sa, sb, ua, cross_ab = ia[good], ib[good], ra[good], rb[good], sa[good], sb[good], ua[good], cross_ab[good]
+        if len(ia) == 0:
+            return used_new, used_old, []
+        xy = sa[:, :2] + ra[:, None] * ua
+        # Height: inverse-variance mean of the elevation-implied heights, else the prior.
+        ha = sa[:, 2] + ra * np.tan(allb.el[ia])
+        hb = sb[:, 2] + rb * np.tan(allb.el[ib])
+        wa = 1.0 / (ra * allb.sig_el[ia]) ** 2
+        wb = 1.0 / (rb * allb.sig_el[ib]) ** 2
+        wa = np.where(np.isfinite(ha), wa, 0.0)
+        wb = np.where(np.isfinite(hb), wb, 0.0)
+        wsum = wa + wb
+        with np.errstate(invalid="ignore", divide="ignore"):
+            h = np.where(wsum > 0, (np.nan_to_num(ha) * wa + np.nan_to_num(hb) * wb) / wsum, p["height_prior_m"])
+        pts = np.column_stack([xy, h])
+        # Position spread of the intersection (crossing geometry), as extra angle allowance.
+        pos_sig = np.maximum(ra * allb.sig_az[ia], rb * allb.sig_az[ib]) / np.abs(cross_ab)
+        n_c = len(pts)
+        n_s = len(self._sensors)
+        # 2. evidence of every sensor for every candidate.
+        member = np.full((n_c, n_s), -1, dtype=np.int64)
+        member[np.arange(n_c), allb.sensor[ia]] = ia
+        member[np.arange(n_c), allb.sensor[ib]] = ib
+        llr = np.zeros(n_c)
+        n_support = np.full(n_c, 2)
+        n_cover = np.zeros(n_c, dtype=np.int64)
+        gate1, gate2 = chi2.ppf(p["consistency_probability"], 1), chi2.ppf(p["consistency_probability"], 2)
+        active = self._last_seen >= t_s - p["window_s"]
+        vmax = p["max_speed_mps"]
+        for s in range(n_s):
+            rel = pts - self._pos[s]
+            rng = np.linalg.norm(rel, axis=1)
+            covers = (rng <= self._maxr[s]) & active[s]
+            is_member = member[:, s] >= 0
+            n_cover += covers | is_member
+            sel = np.flatnonzero(allb.sensor == s)
+            pd = self._pd[s]
+            lam = max(self.clutter_density.get(self._sensors[s].id, 1e-3), 1e-300)
+            if len(sel) == 0:
+                llr += np.where(covers & ~is_member, np.log(max(1.0 - pd, 1e-12)), 0.0)
+                continue
+            az_pred = np.arctan2(rel[:, 0], rel[:, 1]) % _TWO_PI
+            el_pred = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
+            order = sel[np.argsort(allb.az[sel])]
+            saz = allb.az[order]
+            k = np.searchsorted(saz, az_pred)
+            cand = np.stack([order[(k - 1) % len(order)], order[k % len(order)]], axis=1)
+            cand = np.where(is_member[:, None], member[:, s][:, None], cand)
+            best_r2 = np.full(n_c, np.inf)
+            best_j = np.full(n_c, -1, dtype=np.int64)
+            best_ll = np.zeros(n_c)
+            best_dim = np.ones(n_c, dtype=np.int64)
+            for c in range(2):
+                j = cand[:, c]
+                t_eff = allb.t[j] - np.where(self._sensors[s].type == "acoustic", rng / self._sensors[s].speed_of_sound_mps, 0.0)
+                dt = np.abs(t_eff - t_s)
+                extra = ((vmax * dt + pos_sig) / np.maximum(rng, 1.0)) ** 2
+                v_az = allb.sig_az[j] ** 2 + extra
+                r_az = (allb.az[j] - az_pred + np.pi) % _TWO_PI - np.pi
+                r2 = r_az**2 / v_az
+                ll = -0.5 * r2 - 0.5 * np.log(_TWO_PI * v_az)
+                has_el = np.isfinite(allb.el[j])
+                v_el = np.where(has_el, allb.sig_el[j] ** 2 + extra, 1.0)
+                r_el = np.where(has_el, allb.el[j] - el_pred, 0.0)
+                # An azimuth-only candidate height is a prior guess: do not test elevation against it.
+                test_el = has_el & (wsum > 0)
+                r2 = r2 + np.where(test_el, r_el**2 / v_el, 0.0)
+                ll = ll + np.where(test_el, -0.5 * r_el**2 / v_el - 0.5 * np.log(_TWO_PI * v_el), 0.0)
+                dt_ok = np.abs(allb.t[j] - t_s) <= p["window_s"]
+                better = dt_ok & (r2 < best_r2) & ((j == member[:, s]) | ~is_member)
+                best_r2 = np.where(better, r2, best_r2)
+                best_j = np.where(better, j, best_j)
+                best_ll = np.where(better, ll, best_ll)
+                best_dim = np.where(better, 1 + test_el, best_dim)
+            passes = np.where(best_dim == 2, best_r2 <= gate2, best_r2 <= gate1) & (best_j >= 0)
+            passes |= is_member
+            joins = passes & ~is_member
+            member[joins, s] = best_j[joins]
+            n_support += joins
+            gain = np.log(pd) + best_ll - np.log(lam)
+            llr += np.where(passes, gain, np.where(covers, np.log(max(1.0 - pd, 1e-12)), 0.0))
+        need = np.minimum(int(p["min_sensors"]), np.maximum(n_cover, 2))
+        viable = np.flatnonzero((n_support >= need) & (llr > 0.0))
+        # 3. greedy S-D assignment: best score first, each bearing once.
+        used = np.zeros(len(allb), bool)
+        tracks = []
+        for c in viable[np.argsort(-llr[viable], kind="stable")]:
+            idx = member[c][member[c] >= 0]
+            if used[idx].any():
+                continue
+            dets = [allb.dets[i] for i in idx]
+            has_el = bool(np.isfinite(allb.el[idx]).any())
+            x0 = np.concatenate([pts[c], np.zeros(3)])
+            try:
+                x, P, cost, dof = triangulate(
+                    self.site,
+                    dets,
+                    t_s,
+                    x0=x0,
+                    velocity_sigma_mps=p["velocity_sigma_mps"],
+                    height_prior=None if has_el else (p["height_prior_m"], p["height_sigma_m"]),
+                )
+            except np.linalg.LinAlgError:
+                self.stats["rejected_tuples"] += 1
+                continue
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))) or (dof > 0 and cost > chi2.ppf(p["consistency_probability"], dof)):
+                self.stats["rejected_tuples"] += 1
+                continue
+            used[idx] = True
+            tracks.append(NewTrack(float(t_s), x, P, tuple(dets)))
+            self.stats["triangulated"] += 1
+        used_old[:] = used[:n_old]
+        used_new[:] = used[n_old:]
+        return used_new, used_old, tracks
+
+    # -- range-parameterised initiation --------------------------------------
+    def _range_parameterised(self, t_s: float, new: _Pending):
+        """Groups along the rays of new bearings whose direction persisted for rp_delay_s."""
+        p = self.p
+        old = self.pending
+        started = np.zeros(len(new), bool)
+        consumed = np.zeros(len(old), bool)
+        tracks: List[NewTrack] = []
+        if len(old) == 0:
+            return started, consumed, tracks
+        rate = np.radians(p["max_speed_mps"] / max(p["rp_min_range_m"], 1.0))
+        for a in range(len(new)):
+            same = np.flatnonzero((old.sensor == new.sensor[a]) & ~consumed)
+            if len(same) == 0:
+                continue
+            dt = new.t[a] - old.t[same]
+            dz = np.abs((old.az[same] - new.az[a] + np.pi) % _TWO_PI - np.pi)
+            tol = 3.0 * np.hypot(old.sig_az[same], new.sig_az[a]) + rate * dt
+            near = dz <= tol
+            if not np.any(near & (dt >= p["rp_delay_s"])):
+                continue
+            consumed[same[near]] = True
+            started[a] = True
+            tracks.extend(self._rp_group(new, a))
+            self.stats["rp_groups"] += 1
+        return started, consumed, tracks
+
+    def _rp_group(self, new: _Pending, a: int) -> List[NewTrack]:
+        p = self.p
+        s = int(new.sensor[a])
+        sensor = self._sensors[s]
+        K = int(p["rp_hypotheses"])
+        rmin, rmax = float(p["rp_min_range_m"]), float(sensor.max_range_m)
+        rho = (rmax / rmin) ** (1.0 / max(K - 1, 1))
+        ranges = rmin * rho ** np.arange(K)
+        az, el = new.az[a], new.el[a]
+        has_el = np.isfinite(el)
+        group = self._next_group
+        self._next_group += 1
+        out = []
+        east = np.array([np.cos(az), -np.sin(az), 0.0])  # horizontal cross-range direction
+        for r in ranges:
+            P = np.zeros((6, 6))
+            P[3:, 3:] = np.eye(3) * p["velocity_sigma_mps"] ** 2
+            sig_along = 0.5 * r * (rho - 1.0)
+            if has_el:
+                u = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+                up = np.array([-np.sin(az) * np.sin(el), -np.cos(az) * np.sin(el), np.cos(el)])
+                pos = sensor.position_array + r * u
+                P[:3, :3] = (
+                    sig_along**2 * np.outer(u, u)
+                    + (r * new.sig_az[a] * np.cos(el)) ** 2 * np.outer(east, east)
+                    + (r * new.sig_el[a]) ** 2 * np.outer(up, up)
+                )
+            else:
+                u = np.array([np.sin(az), np.cos(az), 0.0])
+                pos = np.array([*(sensor.position_array[:2] + r * u[:2]), p["height_prior_m"]])
+                P[:3, :3] = sig_along**2 * np.outer(u, u) + (r * new.sig_az[a]) ** 2 * np.outer(east, east)
+                P[2, 2] = p["height_sigma_m"] ** 2
+            out.append(NewTrack(float(new.t[a]), np.concatenate([pos, np.zeros(3)]), P, (new.dets[a],), group=group))
+        return out
+
+
+def detections_by_sensor(detections: Iterable[Detection]) -> Mapping[str, List[Detection]]:
+    """Group detections by sensor id (insertion order kept)."""
+    out: dict = {}
+    for d in detections:
+        out.setdefault(d.sensor, []).append(d)
+    return out
+
+
+__all__.append("detections_by_sensor")

@@ -1,0 +1,95 @@
+"""Track scoring, confirmation and deletion, vectorised over tracks.
+
+Each track carries, as arrays over all tracks:
+
+* ``llr`` — the track score, a log-likelihood ratio of "target" against
+  "false alarms" (Sittler / Blackman's sequential score). A detection
+  opportunity (a scan of a sensor whose coverage holds the track) adds
+
+  .. math::  \\Delta L = \\ln P_D + \\ln \\mathcal N(y; 0, S) - \\ln \\lambda
+             \\quad\\text{(hit)},\\qquad \\Delta L = \\ln(1 - P_D) \\quad\\text{(miss)}
+
+  with :math:`\\lambda` the false-alarm density of the sensor in its
+  measurement space. ``llr_max`` is its running maximum.
+* ``hist`` — the hit/miss history of the last opportunities as bits of an
+  unsigned integer (newest in bit 0) for M-of-N confirmation; ``n_opp`` the
+  number of opportunities since birth and ``misses`` the consecutive misses.
+
+Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
+
+* a tentative track is **confirmed** when at least M of its last N
+  opportunities were hits (or, with ``llr_confirm`` set, when ``llr`` reaches
+  it); it is **dropped** when N opportunities have passed without
+  confirmation, or after ``tentative_max_coast_s`` without an update;
+* a confirmed track is **deleted** after ``max_misses`` consecutive misses,
+  after ``max_coast_s`` without any update, or when ``llr`` falls
+  ``llr_drop`` below ``llr_max``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ["ScoreRules", "record_opportunity", "TENTATIVE", "CONFIRMED", "DELETED", "STATUS_NAMES"]
+
+TENTATIVE, CONFIRMED, DELETED = 0, 1, 2
+STATUS_NAMES = ("tentative", "confirmed", "deleted")
+
+
+def record_opportunity(hist: np.ndarray, n_opp: np.ndarray, misses: np.ndarray, hit: np.ndarray, n: int):
+    """Shift one opportunity (``hit`` bool array) into the histories; returns new arrays."""
+    mask = np.uint64((1 << n) - 1)
+    hist = ((hist << np.uint64(1)) | hit.astype(np.uint64)) & mask
+    return hist, n_opp + 1, np.where(hit, 0, misses + 1)
+
+
+@dataclass(frozen=True)
+class ScoreRules:
+    """Confirmation and deletion rules (see module docstring); times in seconds."""
+
+    m: int = 3
+    n: int = 5
+    llr_confirm: float | None = None
+    max_misses: int = 6
+    max_coast_s: float = 6.0
+    llr_drop: float = 20.0
+    tentative_max_coast_s: float = 3.0
+
+    @classmethod
+    def from_config(cls, confirm: Mapping, delete: Mapping) -> "ScoreRules":
+        return cls(
+            m=int(confirm["m"]),
+            n=int(confirm["n"]),
+            llr_confirm=None if confirm.get("llr_confirm") is None else float(confirm["llr_confirm"]),
+            max_misses=int(delete["max_misses"]),
+            max_coast_s=float(delete["max_coast_s"]),
+            llr_drop=float(delete["llr_drop"]),
+            tentative_max_coast_s=float(delete["tentative_max_coast_s"]),
+        )
+
+    def birth_hits(self, n_detections: int) -> int:
+        """Hits credited to a new track started from ``n_detections`` detections.
+
+        At most M - 1, so every track needs at least one later update to confirm.
+        """
+        return int(min(max(n_detections, 1), self.m - 1)) if self.llr_confirm is None else int(max(n_detections, 1))
+
+    def hits_in_window(self, hist: np.ndarray) -> np.ndarray:
+        """Number of hits among the last N opportunities."""
+        return np.bitwise_count(hist & np.uint64((1 << self.n) - 1)).astype(np.int64)
+
+    def confirms(self, hist: np.ndarray, llr: np.ndarray) -> np.ndarray:
+        """Bool: would a tentative track with this history/score be confirmed."""
+        if self.llr_confirm is not None:
+            return llr >= self.llr_confirm
+        return self.hits_in_window(hist) >= self.m
+
+    def drops_tentative(self, n_opp: np.ndarray, t_since_update_s: np.ndarray) -> np.ndarray:
+        """Bool: a tentative track that failed to confirm in time."""
+        return (n_opp >= self.n) | (t_since_update_s > self.tentative_max_coast_s)
+
+    def deletes_confirmed(self, misses: np.ndarray, t_since_update_s: np.ndarray, llr: np.ndarray, llr_max: np.ndarray) -> np.ndarray:
+        """Bool: a confirmed track to delete (misses, coasting time or score drop)."""
+        return (misses >= self.max_misses) | (t_since_update_s > self.max_coast_s) | (llr < llr_max - self.llr_drop)

@@ -1,0 +1,829 @@
+"""The streaming multi-target tracker.
+
+Frame and units: ENU metres about the site origin, m/s, seconds; detections
+as :class:`droneshield.core.types.Detection` (degrees), snapshots as
+:class:`droneshield.core.types.TrackState` (6-D ENU state, 6x6 covariance).
+
+Usage::
+
+    tracker = Tracker(site, "tracker.yaml")          # or a dict / TrackerConfig / None
+    for batch in stream:                              # any grouping, any order
+        for snap in tracker.process(batch):           # confirmed tracks updated now
+            ...
+    tracker.flush()
+
+Processing model
+----------------
+* Every detection is checked (NaN/inf, unknown sensor, impossible angles,
+  missing fields, too far in the future or older than ``lag_s`` behind the
+  stream time, duplicates); rejects are counted per reason in :attr:`Tracker.stats`.
+* Accepted detections are grouped into *scans* (one sensor, one time within
+  ``scan_tolerance_s``) and processed in time order, each at its own time:
+  all tracks are predicted to the scan time at once, gated (coarse k-d tree
+  gate then chi-square gate), associated jointly (GNN or JPDA per cluster),
+  updated in one batched filter call, scored, confirmed or deleted; then the
+  initiator gets the unassociated detections.
+* **Out-of-sequence** detections (older than the last processed scan but
+  within ``lag_s``) are used: the tracker keeps checkpoints of its whole state
+  every ``checkpoint_interval_s`` of stream time and the scans of the last
+  ``lag_s`` (bounded), restores the last checkpoint before the late scan and
+  replays the buffered scans in time order. The result is identical to having
+  received the detections in order; only snapshots of updates made by the
+  new batch's detections are returned.
+* Memory is bounded: per-track state is a fixed number of array rows,
+  deleted tracks are removed, the checkpoint and scan buffers hold only the
+  lag window, the duplicate memory only ``duplicate_window_s``.
+"""
+from __future__ import annotations
+
+import bisect
+import copy
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Dict, Iterable, List, Optional, Sequence
+
+import numpy as np
+
+from droneshield.core.types import Detection, Site, TrackState
+
+from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
+from .config import TrackerConfig, load_tracker_config, resolve
+from .initiation import NewTrack
+from .scoring import CONFIRMED, DELETED, STATUS_NAMES, TENTATIVE, ScoreRules, record_opportunity
+
+__all__ = ["Tracker", "track_file", "REJECT_REASONS"]
+
+REJECT_REASONS = (
+    "invalid",
+    "nan",
+    "unknown_sensor",
+    "missing_field",
+    "angle_out_of_range",
+    "range_out_of_range",
+    "too_old",
+    "future",
+    "duplicate",
+    "clutter_flood",
+)
+
+_REQUIRED = {"rf": ("az_deg",), "acoustic": ("az_deg",), "radar": ("az_deg", "range_m"), "camera": ("bbox",), "adsb": ()}
+_NUMERIC = ("t", "confidence", "az_deg", "el_deg", "range_m", "lat", "lon", "alt_m",
+            "sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_px", "sigma_pos_m")
+
+
+@dataclass
+class _Scan:
+    """Detections of one sensor at one time (sorted canonically)."""
+
+    t: float
+    sensor: str
+    dets: List[Detection]
+    new: bool = True
+
+    @property
+    def key(self):
+        return (self.t, self.sensor)
+
+
+class _Estimator:
+    """Adapter between the tracker's column store and a (filter, motion) pair or an IMM.
+
+    Plain filters keep columns ``x`` (N, d) and ``P`` (N, d, d). An IMM (the
+    ``"imm"`` motion, a :class:`~droneshield.tracking.motion.ModeSet`) keeps
+    ``x`` (N, M, d), ``P`` (N, M, d, d) and ``mu`` (N, M) and runs through
+    :mod:`droneshield.tracking.imm`.
+    """
+
+    def __init__(self, motion, filt):
+        self.motion, self.filter = motion, filt
+        self.imm = None
+        if hasattr(motion, "n_modes") and hasattr(motion, "models"):
+            from . import imm as imm_mod
+
+            self.imm = imm_mod.IMM(motion, filt)
+        self.d = int(motion.state_dim)
+
+    # state columns --------------------------------------------------------
+    def columns(self) -> tuple:
+        return ("x", "P", "mu") if self.imm is not None else ("x", "P")
+
+    def init(self, x6: np.ndarray, P6: np.ndarray) -> Dict[str, np.ndarray]:
+        k, d = len(x6), self.d
+        x = np.zeros((k, d))
+        P = np.zeros((k, d, d))
+        x[:, :6] = x6
+        P[:, :6, :6] = P6
+        if d > 6:  # extra components (acceleration) start at zero with a wide prior
+            P[:, 6:, 6:] = np.eye(d - 6) * 25.0
+        if self.imm is None:
+            return {"x": x, "P": P}
+        st = self.imm.init(x, P)
+        return {"x": st.x, "P": st.P, "mu": st.mu}
+
+    def _imm_state(self, cols):
+        return self.imm.state_type(cols["x"], cols["P"], cols["mu"])
+
+    def predict(self, cols, dt):
+        if self.imm is None:
+            x, P = self.filter.predict(self.motion, cols["x"], cols["P"], dt)
+            return {"x": x, "P": P}
+        st = self.imm.predict(self._imm_state(cols), dt)
+        return {"x": st.x, "P": st.P, "mu": st.mu}
+
+    def mean_cov(self, cols):
+        """Combined 6-D mean (n, 6) and covariance (n, 6, 6)."""
+        if self.imm is None:
+            return cols["x"][:, :6], cols["P"][:, :6, :6]
+        x, P = self.imm.combine(self._imm_state(cols))
+        return x[:, :6], P[:, :6, :6]
+
+    def innovation(self, cols, meas, z):
+        if self.imm is None:
+            return self.filter.innovation(meas, cols["x"], cols["P"], z)
+        return self.imm.innovation(meas, self._imm_state(cols), z)
+
+    def update(self, cols, meas, z):
+        """Updated columns and the log-likelihood (n,) of each row's measurement."""
+        if self.imm is None:
+            r = self.filter.update(meas, cols["x"], cols["P"], z)
+            return {"x": r.x, "P": r.P}, r.log_likelihood
+        st, ll = self.imm.update(meas, self._imm_state(cols), z)
+        return {"x": st.x, "P": st.P, "mu": st.mu}, ll
+
+
+def _take(cols: Dict[str, np.ndarray], idx) -> Dict[str, np.ndarray]:
+    return {k: v[idx] for k, v in cols.items()}
+
+
+def _gauss_mixture(xs: np.ndarray, Ps: np.ndarray, w: np.ndarray, owner: np.ndarray, n: int):
+    """Moment-matched merge of weighted components (k, ...) into n groups by ``owner``."""
+    tot = np.bincount(owner, weights=w, minlength=n)
+    wn = w / tot[owner]
+    flat = xs.reshape(len(xs), -1)
+    mean = np.zeros((n, flat.shape[1]))
+    np.add.at(mean, owner, wn[:, None] * flat)
+    mean = mean.reshape((n,) + xs.shape[1:])
+    dx = xs - mean[owner]
+    spread = dx[..., :, None] * dx[..., None, :]
+    Pm = np.zeros((n,) + Ps.shape[1:])
+    np.add.at(Pm, owner, wn.reshape((-1,) + (1,) * (Ps.ndim - 1)) * (Ps + spread))
+    return mean, 0.5 * (Pm + np.swapaxes(Pm, -1, -2))
+
+
+class Tracker:
+    """Streaming multi-sensor multi-target tracker (see the module docstring).
+
+    ``Tracker(site, config=None, **overrides)``: ``config`` a dict, a YAML/JSON
+    path or a :class:`TrackerConfig`; keyword overrides replace config keys,
+    and components may be passed as objects (``motion=``, ``filter=``,
+    ``associator=``, ``initiator=``).
+    """
+
+    def __init__(self, site: Site, config: Any = None, **overrides):
+        self.site = site
+        self.config: TrackerConfig = load_tracker_config(config, **overrides)
+        cfg = self.config
+        self._sensors = site.sensors_by_id()
+        self._sensor_index = {sid: i for i, sid in enumerate(site.sensor_ids)}
+        self._sensor_pos = np.array([s.position for s in site.sensors], float).reshape(-1, 3)
+        self._sensor_range = np.array([s.max_range_m for s in site.sensors], float)
+        self.motion = resolve("motion", cfg.motion)
+        self.filter = resolve("filter", cfg.filter)
+        self.associator = resolve("associator", cfg.associator)
+        self._est = _Estimator(self.motion, self.filter)
+        self._clutter = {sid: self._clutter_density(s) for sid, s in self._sensors.items()}
+        init = cfg.initiator
+        if isinstance(init, str) or isinstance(init, dict):
+            spec = {"name": init} if isinstance(init, str) else dict(init)
+            params = {**cfg.init, **{k: v for k, v in spec.items() if k != "name"}}
+            self.initiator = resolve("initiator", {"name": spec["name"], **params})
+        else:
+            self.initiator = init
+        if hasattr(self.initiator, "bind"):
+            self.initiator.bind(site, self._clutter)
+        self.rules = ScoreRules.from_config(cfg.confirm, cfg.delete)
+        self._cols = self._empty_columns()
+        self._next_id = 0
+        self._now = -math.inf  # newest scan time processed
+        self._last_key = None
+        self._scans: List[_Scan] = []  # scans of the lag window, sorted by key
+        self._checkpoints: deque = deque()  # (key, state) taken before processing the scan with that key
+        self._last_checkpoint_t = -math.inf
+        self._seen: Dict[Any, float] = {}
+        self._seen_order: deque = deque()
+        self._emit: Optional[list] = None
+        self._timings: deque = deque(maxlen=int(cfg.timing_window))
+        self.stats: Dict[str, Any] = {r: 0 for r in REJECT_REASONS}
+        self.stats.update(
+            {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
+             "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0}
+        )
+
+    # ------------------------------------------------------------------ setup
+    def _clutter_density(self, s) -> float:
+        """False alarms per scan per unit measurement volume (rad, m, px) of sensor ``s``."""
+        if s.type == "camera" and s.intrinsics is not None:
+            vol = float(s.intrinsics.width * s.intrinsics.height)
+        elif s.type == "adsb":
+            vol = (2.0 * s.max_range_m) ** 3
+        else:
+            vol = 2.0 * np.pi * (np.pi if s.measures_elevation else 1.0) * (s.max_range_m if s.type == "radar" else 1.0)
+        return max(float(s.clutter_per_scan) / vol, float(self.config.clutter_density_floor) / vol)
+
+    def _empty_columns(self) -> Dict[str, np.ndarray]:
+        cols = self._est.init(np.zeros((0, 6)), np.zeros((0, 6, 6)))
+        cols.update(
+            id=np.zeros(0, np.int64), t=np.zeros(0), status=np.zeros(0, np.int8), llr=np.zeros(0),
+            llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
+            misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
+            smask=np.zeros(0, np.uint64),
+        )
+        return cols
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def n_tracks(self) -> int:
+        """Live (tentative + confirmed) tracks held."""
+        return len(self._cols["id"])
+
+    def process(self, detections: Iterable[Detection]) -> List[TrackState]:
+        """Process one batch of detections (any order); returns snapshots of confirmed
+        tracks updated by it (and a ``deleted`` record for each confirmed track deleted)."""
+        accepted = self._validate(list(detections))
+        if not accepted:
+            return []
+        scans = self._group(accepted)
+        emit: list = []
+        self._emit = emit
+        first = scans[0].key
+        if self._last_key is not None and first <= self._last_key:
+            self.stats["out_of_sequence"] += sum(1 for s in scans if s.key <= self._last_key)
+            self._replay_from(first, scans)
+        else:
+            for s in scans:
+                self._insert_scan(s)
+                self._run_scan(s)
+        self._emit = None
+        self._prune_buffers()
+        return emit
+
+    def tracks(self, status: str = "confirmed", t_s: float | None = None) -> List[TrackState]:
+        """Current snapshots of tracks with ``status`` ("tentative", "confirmed" or "all"),
+        at their last update time or, if ``t_s`` is given, predicted to ``t_s`` (s)."""
+        c = self._cols
+        if status == "all":
+            sel = np.arange(len(c["id"]))
+        else:
+            sel = np.flatnonzero(c["status"] == STATUS_NAMES.index(status))
+        if len(sel) == 0:
+            return []
+        cols = _take(c, sel)
+        if t_s is not None:
+            pred = self._est.predict({k: cols[k] for k in self._est.columns()}, np.maximum(t_s - cols["t"], 0.0))
+            cols.update(pred)
+            cols["t"] = np.full(len(sel), float(t_s))
+        return self._snapshots(cols, np.arange(len(sel)), None)
+
+    def flush(self) -> List[TrackState]:
+        """End of stream: frees the rollback buffers and returns the confirmed tracks' last snapshots."""
+        self._scans.clear()
+        self._checkpoints.clear()
+        self._seen.clear()
+        self._seen_order.clear()
+        return self.tracks("confirmed")
+
+    def timing_summary(self) -> Dict[str, float]:
+        """Per-scan processing time (ms) over the recent ``timing_window`` scans."""
+        if not self._timings:
+            return {"scans": 0}
+        a = np.asarray(self._timings) * 1e3
+        return {"scans": len(a), "median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
+                "max_ms": float(a.max()), "mean_ms": float(a.mean())}
+
+    # ------------------------------------------------------------------ validation
+    def _reject(self, reason: str):
+        self.stats[reason] += 1
+
+    def _validate(self, dets: List[Detection]) -> List[Detection]:
+        self.stats["detections"] += len(dets)
+        if math.isfinite(self._now):
+            ref = self._now
+        else:
+            ts = [float(d.t) for d in dets if isinstance(d, Detection) and isinstance(d.t, (int, float)) and math.isfinite(d.t)]
+            ref = float(np.median(ts)) if ts else 0.0
+        cfg = self.config
+        out = []
+        for d in dets:
+            reason = self._check(d)
+            if reason is None:
+                t = float(d.t)
+                if t > ref + cfg.max_future_s:
+                    reason = "future"
+                elif t < self._now - cfg.lag_s:
+                    reason = "too_old"
+            if reason is None:
+                keys = ((d.sensor, "id", _hashable(d.id)),
+                        (d.sensor, "content", d.t, d.az_deg, d.el_deg, d.range_m, d.bbox, d.position, d.lat, d.lon))
+                if any(k in self._seen for k in keys):
+                    reason = "duplicate"
+                else:
+                    for k in keys:
+                        self._seen[k] = float(d.t)
+                        self._seen_order.append((float(d.t), k))
+            if reason is not None:
+                self._reject(reason)
+                continue
+            out.append(d)
+        self.stats["accepted"] += len(out)
+        return out
+
+    def _check(self, d) -> Optional[str]:
+        if not isinstance(d, Detection):
+            return "invalid"
+        for f in _NUMERIC:
+            v = getattr(d, f)
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                return "invalid"
+            if not math.isfinite(v):
+                return "nan"
+        for f in ("bbox", "position"):
+            v = getattr(d, f)
+            if v is not None:
+                try:
+                    arr = np.asarray(v, float)
+                except (TypeError, ValueError):
+                    return "invalid"
+                if arr.shape != ((4,) if f == "bbox" else (3,)):
+                    return "invalid"
+                if not np.all(np.isfinite(arr)):
+                    return "nan"
+        s = self._sensors.get(d.sensor)
+        if s is None:
+            return "unknown_sensor"
+        for f in _REQUIRED.get(s.type, ()):
+            if getattr(d, f) is None:
+                return "missing_field"
+        if s.type == "adsb" and d.position is None:
+            if d.lat is None or d.lon is None or d.alt_m is None or self.site.origin is None:
+                return "missing_field"
+        if s.type in ("rf", "acoustic", "radar") and s.measures_elevation and d.el_deg is None:
+            return "missing_field"
+        if d.az_deg is not None and not (-360.0 <= d.az_deg <= 720.0):
+            return "angle_out_of_range"
+        if d.el_deg is not None and not (-90.0 <= d.el_deg <= 90.0):
+            return "angle_out_of_range"
+        if d.range_m is not None and not (0.0 < d.range_m <= 10.0 * s.max_range_m):
+            return "range_out_of_range"
+        for f in ("sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_px", "sigma_pos_m"):
+            v = getattr(d, f)
+            if v is not None and v <= 0:
+                return "invalid"
+        if d.bbox is not None:
+            u0, v0, u1, v1 = d.bbox
+            if not (u1 >= u0 and v1 >= v0):
+                return "invalid"
+        return None
+
+    def _group(self, dets: List[Detection]) -> List[_Scan]:
+        tol = float(self.config.scan_tolerance_s)
+        dets = sorted(dets, key=lambda d: (d.sensor, float(d.t)))
+        scans: List[_Scan] = []
+        for d in dets:
+            last = scans[-1] if scans else None
+            if last is not None and last.sensor == d.sensor and float(d.t) - last.t <= tol:
+                last.dets.append(d)
+            else:
+                scans.append(_Scan(float(d.t), d.sensor, [d]))
+        # Merge with already-buffered scans of the same sensor and time.
+        merged: List[_Scan] = []
+        for s in scans:
+            old = self._find_scan(s)
+            if old is not None:
+                old.dets.extend(s.dets)
+                old.new = True
+                merged.append(old)
+            else:
+                merged.append(s)
+        for s in merged:
+            s.dets.sort(key=lambda d: (str(d.id), float(d.t)))
+        merged.sort(key=lambda s: s.key)
+        return merged
+
+    def _find_scan(self, s: _Scan) -> Optional[_Scan]:
+        tol = float(self.config.scan_tolerance_s)
+        i = bisect.bisect_left([x.key for x in self._scans], (s.t - tol, ""))
+        while i < len(self._scans) and self._scans[i].t <= s.t + tol:
+            if self._scans[i].sensor == s.sensor:
+                return self._scans[i]
+            i += 1
+        return None
+
+    def _insert_scan(self, s: _Scan):
+        if any(x is s for x in self._scans):
+            return
+        keys = [x.key for x in self._scans]
+        self._scans.insert(bisect.bisect_right(keys, s.key), s)
+
+    # ------------------------------------------------------------------ rollback / replay
+    def _state(self):
+        init = self.initiator
+        init_state = init.snapshot() if hasattr(init, "snapshot") else copy.deepcopy(init)
+        return ({k: v.copy() for k, v in self._cols.items()}, self._next_id, init_state, self._now, self._last_key)
+
+    def _restore(self, st):
+        cols, self._next_id, init_state, self._now, self._last_key = st
+        self._cols = {k: v.copy() for k, v in cols.items()}
+        if hasattr(self.initiator, "restore"):
+            self.initiator.restore(init_state)
+        else:
+            self.initiator = copy.deepcopy(init_state)
+
+    def _replay_from(self, first_key, scans: List[_Scan]):
+        for s in scans:
+            self._insert_scan(s)
+        # Last checkpoint taken before a scan with key <= first_key.
+        cp = None
+        for key, st in reversed(self._checkpoints):
+            if key <= first_key:
+                cp = (key, st)
+                break
+        if cp is None:  # cannot happen while too_old is enforced; be safe
+            cp = self._checkpoints[0] if self._checkpoints else None
+        self.stats["replays"] += 1
+        if cp is None:
+            for s in self._scans:
+                self._run_scan(s)
+            return
+        key, st = cp
+        self._restore(st)
+        # Drop checkpoints after it: they are retaken during the replay.
+        while self._checkpoints and self._checkpoints[-1][0] > key:
+            self._checkpoints.pop()
+        self._last_checkpoint_t = self._checkpoints[-1][0][0] if self._checkpoints else -math.inf
+        for s in self._scans:
+            if s.key >= key:
+                if not s.new:
+                    self.stats["replayed_scans"] += 1
+                self._run_scan(s, checkpoint=s.key != key)
+
+    def _prune_buffers(self):
+        horizon = self._now - float(self.config.lag_s)
+        # Keep the newest checkpoint at or before the horizon and all after it.
+        while len(self._checkpoints) >= 2 and self._checkpoints[1][0][0] <= horizon:
+            self._checkpoints.popleft()
+        oldest = self._checkpoints[0][0] if self._checkpoints else (horizon, "")
+        while self._scans and self._scans[0].key < oldest:
+            self._scans.pop(0)
+        for s in self._scans:
+            s.new = False
+        cut = self._now - float(self.config.duplicate_window_s)
+        while self._seen_order and self._seen_order[0][0] < cut:
+            t, k = self._seen_order.popleft()
+            if self._seen.get(k) == t:
+                del self._seen[k]
+
+    # ------------------------------------------------------------------ one scan
+    def _run_scan(self, scan: _Scan, checkpoint: bool = True):
+        if checkpoint and scan.t >= self._last_checkpoint_t + float(self.config.checkpoint_interval_s):
+            self._checkpoints.append((scan.key, self._state()))
+            self._last_checkpoint_t = scan.t
+        t0 = time.perf_counter()
+        self._scan_update(scan)
+        self._now = max(self._now, scan.t)
+        self._last_key = scan.key if self._last_key is None else max(self._last_key, scan.key)
+        self.stats["scans"] += 1
+        if scan.new:
+            self._timings.append(time.perf_counter() - t0)
+
+    def _scan_update(self, scan: _Scan):
+        from .measurements import measurement_for
+
+        cfg, rules = self.config, self.rules
+        t = scan.t
+        self._scan_t = t
+        self._used_ids: Dict[int, list] = {}
+        sensor = self._sensors[scan.sensor]
+        emit = scan.new and self._emit is not None
+        self._delete_stale(t, emit)
+        c = self._cols
+        N = len(c["id"])
+        dets = scan.dets
+        try:
+            meas_all, z_all = measurement_for(sensor, dets)
+        except ValueError:
+            self.stats["invalid"] += len(dets)
+            return
+        M = len(dets)
+        used_det = np.zeros(M, bool)
+        updated = np.zeros(N, bool)
+        if N:
+            est_cols = self._est.columns()
+            pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
+            x6, P6 = self._est.mean_cov(pred)
+            pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6)
+            pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
+            log_pd = np.full(N, np.log(pd))
+            log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
+            normal = c["group"] < 0
+            sel = normal[pt]
+            problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd, log_clutter, x6)
+            assignment: Assignment = self.associator.associate(problem)
+            used_det |= assignment.associated_detections(M)
+            # RP group members do not compete: each takes its best remaining gated detection.
+            rp = ~sel & ~used_det[pdet]
+            extra_t, extra_d = np.zeros(0, np.int64), np.zeros(0, np.int64)
+            if rp.any():
+                rt, rd, rl = pt[rp], pdet[rp], ll[rp]
+                order = np.lexsort((-rl, rt))
+                first = np.ones(len(order), bool)
+                first[1:] = rt[order][1:] != rt[order][:-1]
+                extra_t, extra_d = rt[order][first], rd[order][first]
+                used_det[extra_d] = True
+            at = np.concatenate([assignment.track, extra_t]).astype(np.int64)
+            ad = np.concatenate([assignment.det, extra_d]).astype(np.int64)
+            aw = np.concatenate([assignment.weight, np.ones(len(extra_t))])
+            hit_gain = np.zeros(N)
+            if len(at):
+                rows = {k: v[at] for k, v in pred.items()}
+                new_cols, ll_rows = self._est.update(rows, meas_all.take(ad), z_all[ad])
+                gain = np.log(pd) + ll_rows - log_clutter[ad]
+                if np.all(aw == 1.0):
+                    for k in est_cols:
+                        c[k][at] = new_cols[k]
+                    hit_gain[at] = gain
+                    updated[at] = True
+                else:
+                    self._mixture_update(pred, new_cols, at, aw, gain, hit_gain, updated)
+            hit = updated
+            opp = covered | hit
+            # Scores and histories of every track this scan could have detected.
+            idx = np.flatnonzero(opp)
+            c["hist"][idx], c["n_opp"][idx], c["misses"][idx] = record_opportunity(
+                c["hist"][idx], c["n_opp"][idx], c["misses"][idx], hit[idx], rules.n)
+            c["llr"][idx] += np.where(hit[idx], hit_gain[idx], np.log(1.0 - pd))
+            c["llr_max"] = np.maximum(c["llr_max"], c["llr"])
+            c["t"][updated] = t
+            c["t_hit"][updated] = t
+            c["smask"][updated] |= np.uint64(1 << (self._sensor_index[sensor.id] % 64))
+            self._used_ids = {}
+            for i, j in zip(at.tolist(), ad.tolist()):
+                self._used_ids.setdefault(i, []).append(dets[j])
+            self._prune_groups()
+            self._confirm_and_delete(t, emit, scan)
+        # Initiation from what no track took.
+        free = [dets[j] for j in np.flatnonzero(~used_det)]
+        cap = int(cfg.max_unassociated_per_scan)
+        if len(free) > cap:
+            order = sorted(range(len(free)), key=lambda j: -float(free[j].confidence))
+            self.stats["clutter_flood"] += len(free) - cap
+            free = [free[j] for j in sorted(order[:cap])]
+        if free:
+            try:
+                born = self.initiator.propose(t, free)
+            except (ValueError, np.linalg.LinAlgError):
+                self.stats["initiation_errors"] += 1
+                born = []
+            if born:
+                self._add_tracks(born)
+
+    def _gate(self, sensor, meas_all, z_all, pred, x6):
+        """Gated pairs (track, det), their log-likelihood and NIS, and the coverage mask."""
+        cfg = self.config
+        N, M = len(x6), len(z_all)
+        meas0 = meas_all.take(np.zeros(1, np.int64)) if getattr(meas_all, "n_rows", 1) > 1 else meas_all
+        zhat = np.asarray(meas0.h(x6), float)
+        dim = zhat.shape[1]
+        gamma = chi2_gate(dim, float(cfg.gate_probability))
+        rng = np.linalg.norm(x6[:, :3] - sensor.position_array, axis=1)
+        finite = np.all(np.isfinite(zhat), axis=1)
+        covered = finite & (rng <= sensor.max_range_m)
+        if sensor.type == "camera":
+            cam = sensor.camera_model()
+            uv, front = cam.project(x6[:, :3])
+            covered &= front & cam.in_image(uv)
+        R_all = np.asarray(meas_all.R(), float)
+        R_all = R_all if R_all.ndim == 3 else R_all[None]
+        rdiag = np.diagonal(R_all, axis1=1, axis2=2)
+        scale = np.sqrt(rdiag.max(axis=0))
+        if cfg.spatial_gate:
+            _, S0 = self._est.innovation(pred, meas0, zhat)
+            R0 = np.diagonal(np.asarray(meas0.R(), float).reshape(-1, dim, dim)[0])
+            sdiag = np.diagonal(S0, axis1=1, axis2=2) + (rdiag.max(axis=0) - R0)[None]
+            radius = np.sqrt(gamma * np.max(sdiag / scale**2, axis=1)) * 1.0001
+            radius = np.where(finite, radius, 0.0)
+            angle_dims = np.flatnonzero(getattr(meas_all, "angle_mask", np.zeros(dim, bool)))
+            zq = np.where(finite[:, None], zhat, 1e12)
+            pt, pdet = coarse_gate_pairs(zq, radius, z_all, scale, angle_dims)
+        else:
+            pt = np.repeat(np.arange(N), M)
+            pdet = np.tile(np.arange(M), N)
+        if len(pt) == 0:
+            e = np.zeros(0)
+            return pt, pdet, e, e.copy(), covered
+        rows = {k: v[pt] for k, v in pred.items()}
+        y, S = self._est.innovation(rows, meas_all.take(pdet), z_all[pdet])
+        L = np.linalg.cholesky(S)
+        w = np.linalg.solve(L, y[..., None])[..., 0]
+        nis = np.einsum("ni,ni->n", w, w)
+        logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(1)
+        ll = -0.5 * (nis + logdet + dim * np.log(2.0 * np.pi))
+        ok = np.isfinite(nis) & (nis <= gamma)
+        return pt[ok], pdet[ok], ll[ok], nis[ok], covered
+
+    def _mixture_update(self, pred, new_cols, at, aw, gain, hit_gain, updated):
+        """JPDA update: moment-matched mixture of 'missed' and each weighted pair."""
+        c = self._cols
+        est_cols = self._est.columns()
+        tracks = np.unique(at)
+        local = np.searchsorted(tracks, at)
+        miss_w = np.clip(1.0 - np.bincount(local, weights=aw, minlength=len(tracks)), 0.0, 1.0)
+        owner = np.concatenate([np.arange(len(tracks)), local])
+        w = np.concatenate([miss_w, aw])
+        xs = np.concatenate([pred["x"][tracks], new_cols["x"]])
+        Ps = np.concatenate([pred["P"][tracks], new_cols["P"]])
+        mean, cov = _gauss_mixture(xs, Ps, np.maximum(w, 1e-300), owner, len(tracks))
+        c["x"][tracks], c["P"][tracks] = mean, cov
+        if "mu" in est_cols:
+            mus = np.concatenate([pred["mu"][tracks], new_cols["mu"]])
+            m = np.zeros((len(tracks), mus.shape[1]))
+            np.add.at(m, owner, (w / np.bincount(owner, weights=w)[owner])[:, None] * mus)
+            c["mu"][tracks] = m / m.sum(1, keepdims=True)
+        is_hit = (1.0 - miss_w) >= 0.5
+        best = np.full(len(tracks), -np.inf)
+        np.maximum.at(best, local, gain)
+        hit_gain[tracks[is_hit]] = best[is_hit]
+        updated[tracks[is_hit]] = True
+        # Every mixed state now refers to the scan time, hit or (mostly) missed.
+        c["t"][tracks] = self._scan_t
+
+    def _prune_groups(self):
+        c = self._cols
+        g = c["group"]
+        if not np.any(g >= 0):
+            return
+        grp = np.flatnonzero(g >= 0)
+        labels, inv = np.unique(g[grp], return_inverse=True)
+        best = np.full(len(labels), -np.inf)
+        np.maximum.at(best, inv, c["llr"][grp])
+        drop = c["llr"][grp] < best[inv] - float(self.config.init["rp_prune_llr"])
+        c["status"][grp[drop]] = DELETED
+        alive = ~drop
+        counts = np.bincount(inv[alive], minlength=len(labels))
+        # The last hypothesis leaves its group once a second sensor has seen it
+        # (range becomes observable); it then earns confirmation like any new track.
+        seen_by = np.bitwise_count(c["smask"][grp])
+        release = alive & (counts[inv] == 1) & (seen_by >= 2)
+        rel = grp[release]
+        c["group"][rel] = -1
+        c["hist"][rel] = np.uint64(1)
+        c["n_opp"][rel] = 1
+
+    def _confirm_and_delete(self, t: float, emit: bool, scan: _Scan):
+        c, rules = self._cols, self.rules
+        # A track that left the coverage of every sensor (margin 1.5x) cannot be updated again.
+        pos = self._est.mean_cov({k: c[k] for k in self._est.columns()})[0][:, :3]
+        dist = np.linalg.norm(pos[:, None, :] - self._sensor_pos[None], axis=2)
+        outside = ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+        tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
+        newly = tent & rules.confirms(c["hist"], c["llr"])
+        c["status"][newly] = CONFIRMED
+        self.stats["tracks_confirmed"] += int(newly.sum())
+        dt = t - c["t_hit"]
+        in_group = c["group"] >= 0
+        drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, rules.drops_tentative(c["n_opp"], dt))
+        drop |= (c["status"] == TENTATIVE) & outside
+        conf = c["status"] == CONFIRMED
+        kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside)
+        # Snapshots of confirmed tracks updated by this scan.
+        upd = np.flatnonzero(conf & ~kill & (c["t_hit"] == t))
+        if emit and len(upd):
+            self._emit.extend(self._snapshots(c, upd, self._used_ids))
+        self._remove(drop | kill | (c["status"] == DELETED), kill, t, emit)
+
+    def _delete_stale(self, t: float, emit: bool):
+        c, rules = self._cols, self.rules
+        if not len(c["id"]):
+            return
+        dt = t - c["t_hit"]
+        conf = c["status"] == CONFIRMED
+        kill = conf & (dt > rules.max_coast_s)
+        drop = (c["status"] == TENTATIVE) & (dt > rules.tentative_max_coast_s)
+        if kill.any() or drop.any():
+            self._remove(kill | drop, kill, t, emit)
+
+    def _remove(self, mask: np.ndarray, confirmed_killed: np.ndarray, t: float, emit: bool):
+        if not mask.any():
+            return
+        c = self._cols
+        k = np.flatnonzero(confirmed_killed & mask)
+        if emit and len(k) and self._emit is not None:
+            snaps = self._snapshots(c, k, None, status="deleted")
+            self._emit.extend(snaps)
+        self.stats["tracks_deleted"] += int(len(k))
+        keep = ~mask
+        self._cols = {name: v[keep] for name, v in c.items()}
+
+    def _add_tracks(self, born: Sequence[NewTrack]):
+        k = len(born)
+        x6 = np.array([b.x for b in born], float).reshape(k, 6)
+        P6 = np.array([b.P for b in born], float).reshape(k, 6, 6)
+        new = self._est.init(x6, P6)
+        rules = self.rules
+        bh = np.array([rules.birth_hits(len(b.detections)) for b in born], np.int64)
+        groups = np.array([b.group for b in born], np.int64)
+        # Groups get ids unique within this tracker.
+        gmap: Dict[int, int] = {}
+        gid = np.full(k, -1, np.int64)
+        for i, g in enumerate(groups.tolist()):
+            if g >= 0:
+                if g not in gmap:
+                    gmap[g] = self._next_id + 10_000_000_000
+                gid[i] = gmap[g]
+        new.update(
+            id=np.arange(self._next_id, self._next_id + k, dtype=np.int64),
+            t=np.array([b.t for b in born], float),
+            status=np.full(k, TENTATIVE, np.int8),
+            llr=np.zeros(k),
+            llr_max=np.zeros(k),
+            hist=((np.uint64(1) << bh.astype(np.uint64)) - np.uint64(1)).astype(np.uint64),
+            n_opp=bh.copy(),
+            misses=np.zeros(k, np.int64),
+            group=gid,
+            born=np.array([b.t for b in born], float),
+            t_hit=np.array([b.t for b in born], float),
+            smask=np.array([self._sensor_bits(b.detections) for b in born], np.uint64),
+        )
+        self._next_id += k
+        self.stats["tracks_started"] += k
+        self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
+
+    def _sensor_bits(self, dets) -> int:
+        bits = 0
+        for d in dets:
+            bits |= 1 << (self._sensor_index[d.sensor] % 64)
+        return bits
+
+    def _snapshots(self, cols, idx, used: Optional[dict], status: str | None = None) -> List[TrackState]:
+        sub = {k: cols[k][idx] for k in self._est.columns()}
+        x6, P6 = self._est.mean_cov(sub)
+        out = []
+        for n, i in enumerate(np.asarray(idx).tolist()):
+            dets = used.get(i, []) if used else []
+            out.append(TrackState(
+                t=float(cols["t"][i]),
+                track=int(cols["id"][i]),
+                status=status or STATUS_NAMES[int(cols["status"][i])],
+                position=tuple(float(v) for v in x6[n, :3]),
+                velocity=tuple(float(v) for v in x6[n, 3:6]),
+                covariance=tuple(tuple(float(v) for v in row) for row in P6[n]),
+                detections=tuple(d.id for d in dets),
+                sensors=tuple(sorted({d.sensor for d in dets})),
+                extra={"score": float(cols["llr"][i])},
+            ))
+        return out
+
+
+def _hashable(x):
+    if isinstance(x, list):
+        return tuple(x)
+    try:
+        hash(x)
+    except TypeError:
+        return repr(x)
+    return x
+
+
+def track_file(site: Site, detections: Iterable[Detection], config: Any = None, **overrides) -> List[TrackState]:
+    """Track a whole recording: detections sorted by time, processed scan by scan.
+
+    Returns every snapshot the streaming tracker emits (confirmed tracks at
+    each update, ``deleted`` records), in processing order. Frame: ENU m, s.
+    """
+    tracker = Tracker(site, config, **overrides)
+    dets = sorted((d for d in detections), key=lambda d: (float(d.t) if _is_num(d) else 0.0, str(d.sensor)))
+    out: List[TrackState] = []
+    batch: List[Detection] = []
+    last_t = None
+    for d in dets:
+        t = float(d.t) if _is_num(d) else None
+        if batch and t is not None and last_t is not None and t != last_t:
+            out.extend(tracker.process(batch))
+            batch = []
+        batch.append(d)
+        last_t = t if t is not None else last_t
+    if batch:
+        out.extend(tracker.process(batch))
+    tracker.flush()
+    track_file.last_tracker = tracker
+    return out
+
+
+def _is_num(d) -> bool:
+    try:
+        return math.isfinite(float(d.t))
+    except (TypeError, ValueError, AttributeError):
+        return False
