@@ -7,11 +7,19 @@ import time
 
 import numpy as np
 import pytest
-
 from droneshield.core import formats as F
 from droneshield.core.camera import Intrinsics
 from droneshield.core.config import ConfigError, load_config, merge_config
-from droneshield.core.types import Assessment, Asset, Detection, Orientation, Sensor, Site, TrackState, TruthState
+from droneshield.core.types import (
+    Assessment,
+    Asset,
+    Detection,
+    Orientation,
+    Sensor,
+    Site,
+    TrackState,
+    TruthState,
+)
 
 # Floats whose shortest repr is long or extreme: a lossy writer would change them.
 AWKWARD = (0.1 + 0.2, 1e-300, 123456.78901234567, -0.0, 2.0**-1074)

@@ -69,6 +69,10 @@ def _readable(path: str):
 def run(args) -> int:
     from droneshield.core import formats
 
+    for path in list(args.files) + ([args.site] if args.site else []):
+        why = _readable(path)
+        if why:
+            return _usage(why)
     jobs = []
     for path in args.files:
         fmt = format_from_name(path) if path != "-" else None
@@ -83,10 +87,6 @@ def run(args) -> int:
         jobs.append((path, fmt))
     if sum(p == "-" for p, _ in jobs) > 1:
         return _usage("stdin (-) can be read only once")
-    for path in [p for p, _ in jobs] + ([args.site] if args.site else []):
-        why = _readable(path)
-        if why:
-            return _usage(why)
 
     listed = [p for p, _ in jobs]
     site_jobs = [p for p, f in jobs if f == "site"]
