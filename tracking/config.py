@@ -76,6 +76,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "velocity_sigma_mps": 20.0,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
+    # A sensor with no report for this long no longer counts as covering a candidate
+    # (so a silent sensor does not block initiation); at stream start all count.
+    "silent_after_s": 5.0,
     # Unassociated bearings kept per sensor while waiting for partners.
     "max_pending_per_sensor": 400,
     # Range-parameterised initiation of a bearing only one sensor sees.

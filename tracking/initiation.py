@@ -179,6 +179,7 @@ def triangulate(
     velocity_sigma_mps: float = 20.0,
     height_prior: Tuple[float, float] | None = None,
     iterations: int = 10,
+    velocity_prior_mps: Sequence[float] | None = None,
 ):
     """Least-squares intersection of lines of sight, by Gauss–Newton on the measurement models.
 
@@ -191,7 +192,8 @@ def triangulate(
 
     (angles wrapped). Acoustic detections use the emission-time model of
     :mod:`.measurements`. ``height_prior`` ``(u0_m, sigma_m)`` is added when
-    given (azimuth-only sets leave the height unobservable).
+    given (azimuth-only sets leave the height unobservable); the velocity
+    prior's mean is ``velocity_prior_mps`` (ENU m/s, default zero).
 
     Returns ``(x, P, chi2_value, dof)``: the estimate, its covariance (inverse
     Gauss–Newton information, priors included), the measurement part of the
@@ -209,6 +211,8 @@ def triangulate(
     prior_info = np.zeros((6, 6))
     prior_info[3:, 3:] = np.eye(3) / velocity_sigma_mps**2
     prior_mean = np.zeros(6)
+    if velocity_prior_mps is not None:
+        prior_mean[3:] = np.asarray(velocity_prior_mps, float)
     if height_prior is not None:
         prior_info[2, 2] = 1.0 / height_prior[1] ** 2
         prior_mean[2] = height_prior[0]
@@ -342,6 +346,8 @@ class AutoInitiator:
                 self.stats["single_point"] += 1
             elif s.type in PASSIVE_TYPES:
                 passive.append(det)
+        if not np.any(np.isfinite(self._last_seen)):
+            self._last_seen[:] = t_s  # every sensor presumed alive at stream start
         if detections:
             self._last_seen[self._index[detections[0].sensor]] = t_s
         # Drop bearings that waited too long.
@@ -445,7 +451,7 @@ class AutoInitiator:
         n_support = np.full(n_c, 2)
         n_cover = np.zeros(n_c, dtype=np.int64)
         gate1, gate2 = chi2.ppf(p["consistency_probability"], 1), chi2.ppf(p["consistency_probability"], 2)
-        active = self._last_seen >= t_s - p["window_s"]
+        active = self._last_seen >= t_s - p["silent_after_s"]
         vmax = p["max_speed_mps"]
         for s in range(n_s):
             rel = pts - self._pos[s]

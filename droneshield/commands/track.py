@@ -1,0 +1,94 @@
+"""``droneshield track``: run the multi-target tracker over a detection stream.
+
+    droneshield track --site site.json --detections detections.jsonl --out tracks.jsonl [--config tracker.yaml]
+
+``--detections`` and ``--out`` accept ``-`` (stdin / stdout), so the command
+pipes (``droneshield simulate ... | droneshield track --detections - --out -``).
+Detections are read line by line and fed to the streaming tracker in small
+time-ordered batches (out-of-order lines within the tracker's ``lag_s`` are
+used); ``tracks.jsonl`` gets every confirmed track at every update (6-D ENU
+state, 6x6 covariance, the ids of the detections used and their sensors) and
+a ``deleted`` record when a confirmed track ends.
+
+stderr: each bad input line (file:line: field: message, from the formats
+reader), then one summary line with the tracker's rejections per reason and
+the per-scan timing. Exit code 1 if any input line was bad, else 0.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "run the multi-target tracker: detections -> tracks.jsonl"
+
+# A batch is handed to the tracker when it holds this many detections or spans this long (s).
+_BATCH_MAX = 2000
+_BATCH_SPAN_S = 0.05
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--site", required=True, help="site.json (sensors and assets)")
+    parser.add_argument("--detections", required=True, help="detections.jsonl ('-' = stdin)")
+    parser.add_argument("--out", required=True, help="tracks.jsonl to write ('-' = stdout)")
+    parser.add_argument("--config", default=None, help="tracker config, YAML or JSON (see docs/tracker.md)")
+    parser.add_argument("--quiet", action="store_true", help="do not print the summary line on stderr")
+
+
+def _batches(items, stats):
+    """Group the reader's stream into small batches; FormatIssues are reported and counted."""
+    batch, t0 = [], None
+    for item in items:
+        if not hasattr(item, "sensor"):  # a FormatIssue
+            print(str(item), file=sys.stderr)
+            stats["bad_lines"] += 1
+            continue
+        t = item.t
+        if batch and (len(batch) >= _BATCH_MAX or t0 is None or abs(t - t0) > _BATCH_SPAN_S):
+            yield batch
+            batch, t0 = [], None
+        if t0 is None:
+            t0 = t
+        batch.append(item)
+    if batch:
+        yield batch
+
+
+def run(args: argparse.Namespace) -> int:
+    from droneshield.core import formats
+    from droneshield.core.formats.common import dump_line
+    from droneshield.tracking import Tracker
+    from droneshield.tracking.tracker import REJECT_REASONS
+
+    site = formats.read_site(args.site)  # FormatError (ValueError) -> one clear line, exit 1
+    tracker = Tracker(site, args.config)
+    stats = {"bad_lines": 0, "written": 0}
+    src = sys.stdin if args.detections == "-" else open(args.detections, encoding="utf-8")
+    dst = sys.stdout if args.out == "-" else open(args.out, "w", encoding="utf-8")
+    source = "<stdin>" if args.detections == "-" else args.detections
+    try:
+        items = formats.iter_detections(src, source=source, site=site)
+        for batch in _batches(items, stats):
+            for snap in tracker.process(batch):
+                dst.write(dump_line(formats.track_to_dict(snap)) + "\n")
+                stats["written"] += 1
+        tracker.flush()
+        dst.flush()
+    finally:
+        if src is not sys.stdin:
+            src.close()
+        if dst is not sys.stdout:
+            dst.close()
+    if not args.quiet:
+        rejected = {k: v for k, v in tracker.stats.items() if k in REJECT_REASONS and v}
+        summary = {
+            "bad_lines": stats["bad_lines"],
+            "detections": tracker.stats["detections"],
+            "rejected": rejected,
+            "out_of_sequence": tracker.stats["out_of_sequence"],
+            "tracks_confirmed": tracker.stats["tracks_confirmed"],
+            "snapshots_written": stats["written"],
+            "scan_timing": tracker.timing_summary(),
+        }
+        print("droneshield track: " + json.dumps(summary, sort_keys=True), file=sys.stderr)
+    return 1 if stats["bad_lines"] else 0

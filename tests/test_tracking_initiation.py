@@ -1,0 +1,106 @@
+"""Track initiation: triangulation, ghost rejection, range-parameterised and single-point starts."""
+import numpy as np
+from scipy.stats import chi2
+
+from _tracking_helpers import by_time, observe, radar, rf, simulate
+from droneshield.core.types import Detection, Site
+from droneshield.tracking import Tracker
+from droneshield.tracking.initiation import AutoInitiator, single_point, triangulate
+
+
+def test_triangulation_of_known_point_from_three_bearings_is_within_its_covariance():
+    # Three az/el sensors see a static point; over many noisy draws the position NEES
+    # must average 3 (its 99% interval for the mean of 300 chi2(3) draws).
+    site = Site(sensors=(rf("a", (0, 0, 0), el=True), rf("b", (1000, 0, 0), el=True), rf("c", (400, 900, 0), el=True)))
+    truth = np.array([450.0, 350.0, 120.0])
+    rng = np.random.default_rng(3)
+    nees = []
+    for k in range(300):
+        dets = [Detection(t=0.0, sensor=s.id, id=f"{s.id}{k}", **observe(s, truth, np.zeros(3), 0.0, rng)) for s in site.sensors]
+        x, P, cost, dof = triangulate(site, dets, 0.0, x0=np.concatenate([truth + 30.0, np.zeros(3)]))
+        e = x[:3] - truth
+        nees.append(e @ np.linalg.solve(P[:3, :3], e))
+        assert dof == 3
+    n = len(nees)
+    lo, hi = chi2.ppf(0.005, 3 * n) / n, chi2.ppf(0.995, 3 * n) / n
+    assert lo <= np.mean(nees) <= hi
+
+
+def test_ghost_intersections_are_rejected_with_three_sensors():
+    # Two targets, three azimuth-only sensors: 2 sensors' lines cross in 4 points
+    # (2 real, 2 ghosts); only the real ones are confirmed by the third sensor.
+    site = Site(sensors=(rf("a", (0, 0, 0), sigma=0.5), rf("b", (1200, 0, 0), sigma=0.5), rf("c", (600, 1100, 0), sigma=0.5)))
+    targets = [np.array([400.0, 500.0, 60.0]), np.array([800.0, 450.0, 60.0])]
+    rng = np.random.default_rng(0)
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    born = []
+    for s in site.sensors:
+        dets = [Detection(t=0.0, sensor=s.id, id=f"{s.id}{j}", **observe(s, p, np.zeros(3), 0.0, rng)) for j, p in enumerate(targets)]
+        born += init.propose(0.0, dets)
+    assert len(born) == 2
+    for p in targets:
+        d = min(np.linalg.norm(b.x[:2] - p[:2]) for b in born)
+        P2 = min(born, key=lambda b: np.linalg.norm(b.x[:2] - p[:2])).P[:2, :2]
+        e = min((b.x[:2] - p[:2] for b in born), key=np.linalg.norm)
+        assert e @ np.linalg.solve(P2, e) <= chi2.ppf(0.999, 2), d
+    assert all(len(b.sensors) == 3 for b in born)
+
+
+def test_range_parameterised_init_converges_when_second_sensor_sees_it():
+    # Only sensor "a" sees the drone for 8 s (range unobservable: a group of hypotheses
+    # along the ray), then "b" sees it too: a single confirmed track at the truth remains.
+    a, b = rf("a", (0, 0, 0), sigma=0.5, el=True, pd=1.0), rf("b", (1000, -200, 0), sigma=0.5, el=True, pd=1.0)
+    site = Site(sensors=(a, b))
+    target = [((600.0, 700.0, 80.0), (-3.0, 1.0, 0.0))]
+    dets = simulate(site, target, 25.0, seed=1, start={"b": 8.0})
+    tracker = Tracker(site)
+    mid = None
+    for batch in by_time(dets):
+        tracker.process(batch)
+        if mid is None and batch[0].t > 7.0:
+            mid = tracker.n_tracks
+    assert tracker.stats["tracks_started"] >= 2  # a group of several hypotheses started
+    assert mid >= 2
+    conf = tracker.tracks("confirmed")
+    assert len(conf) == 1
+    s = conf[0]
+    truth = np.array(target[0][0]) + np.array(target[0][1]) * s.t
+    e = np.asarray(s.position) - truth
+    assert e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
+
+
+def test_single_point_radar_start_covers_the_truth():
+    sensor = radar(pd=1.0)
+    truth = np.array([-700.0, 1200.0, 150.0])
+    rng = np.random.default_rng(5)
+    nees = []
+    for k in range(400):
+        det = Detection(t=0.0, sensor="r1", id=k, **observe(sensor, truth, np.zeros(3), 0.0, rng))
+        x, P = single_point(sensor, det, 20.0)
+        e = x[:3] - truth
+        nees.append(e @ np.linalg.solve(P[:3, :3], e))
+        assert np.all(np.linalg.eigvalsh(P) > 0)
+    n = len(nees)
+    # Linearised polar-to-ENU covariance: the mean NEES lies in the chi-square 99% interval.
+    assert chi2.ppf(0.005, 3 * n) / n <= np.mean(nees) <= chi2.ppf(0.995, 3 * n) / n
+
+
+def test_acoustic_bearings_are_triangulated_at_emission_time():
+    # A fast drone (40 m/s) 700-900 m from two acoustic arrays and an az/el RF sensor:
+    # sound takes ~2.5 s, the drone moves ~100 m meanwhile. The emission-time
+    # model puts the estimate at the reception-time position, inside its covariance.
+    from _tracking_helpers import acoustic
+
+    site = Site(sensors=(acoustic("ac1", (0, 0, 0), sigma=0.5), acoustic("ac2", (1400, 0, 0), sigma=0.5), rf("rf", (700, -600, 0), sigma=0.5, el=True)))
+    p, v = np.array([600.0, 700.0, 100.0]), np.array([40.0, 0.0, 0.0])
+    rng = np.random.default_rng(2)
+    dets = [Detection(t=0.0, sensor=s.id, id=s.id, **observe(s, p, v, 0.0, rng, noise=False)) for s in site.sensors]
+    x, P, cost, dof = triangulate(site, dets, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
+    e = x[:3] - p
+    assert e @ np.linalg.solve(P[:3, :3], e) <= chi2.ppf(0.999, 3)
+    assert np.linalg.norm(e) < 5.0  # noise-free: only the linearisation error is left
+    # Treating the same bearings as instantaneous (no delay) misplaces the drone by tens of metres.
+    flat = Site(sensors=tuple(rf(s.id, s.position, sigma=0.5, el=True) for s in site.sensors))
+    inst = [Detection(t=0.0, sensor=d.sensor, id=d.id, az_deg=d.az_deg, el_deg=d.el_deg) for d in dets]
+    x_nodelay, _, _, _ = triangulate(flat, inst, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
+    assert np.linalg.norm(x_nodelay[:3] - p) > 30.0
