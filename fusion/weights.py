@@ -131,7 +131,7 @@ def log_posterior(w: np.ndarray, values, available, outcomes, alpha: np.ndarray,
 
 
 def map_weights(
-    values, available, outcomes, alpha: np.ndarray, eps: float = DEFAULT_EPS, max_iter: int = 50, tol: float = 1e-9
+    values, available, outcomes, alpha: np.ndarray, eps: float = DEFAULT_EPS, max_iter: int = 100, tol_w: float = 1e-6
 ) -> tuple[np.ndarray, int]:
     """MAP weights of Eq. 3 with cvxpy (convex-concave procedure when modalities are missing).
 
@@ -145,25 +145,24 @@ def map_weights(
     complete = np.all(available, axis=1)
     partial = ~complete
     w_var = cp.Variable(4, nonneg=True)
-    w_cur = alpha / alpha.sum() if len(y) == 0 else _prior_mode(alpha)
-    prior_terms = [float(alpha[k] - 1.0) * cp.log(w_var[k]) for k in range(4) if alpha[k] > 1.0 + 1e-12]
+    grad = cp.Parameter(4)  # gradient of the linearised -log(s.w) terms; a parameter so cvxpy compiles once
+    w_cur = _prior_mode(alpha)
+    obj = sum(float(alpha[k] - 1.0) * cp.log(w_var[k]) for k in range(4) if alpha[k] > 1.0 + 1e-12)
+    pos, neg = y == 1, y == 0
+    if pos.any():
+        obj = obj + cp.sum(cp.log(u[pos] @ w_var))
+    if neg.any():
+        obj = obj + cp.sum(cp.log(lo[neg] @ w_var))
+    if partial.any():
+        obj = obj + grad @ w_var
+    problem = cp.Problem(cp.Maximize(obj), [cp.sum(w_var) == 1])
     best = -np.inf
     it = 0
     for it in range(1, max_iter + 1):
-        obj = 0
-        if prior_terms:
-            obj = obj + sum(prior_terms)
-        pos, neg = y == 1, y == 0
-        if pos.any():
-            obj = obj + cp.sum(cp.log(u[pos] @ w_var))
-        if neg.any():
-            obj = obj + cp.sum(cp.log(lo[neg] @ w_var))
         if partial.any():
             sw0 = s[partial] @ w_cur
-            # Linearisation of the convex term -log(s.w) at w_cur (minoriser of the objective).
-            grad = -(s[partial] / sw0[:, None]).sum(axis=0)
-            obj = obj + grad @ w_var
-        problem = cp.Problem(cp.Maximize(obj), [cp.sum(w_var) == 1])
+            # Linearisation of the convex term -log(s.w) at w_cur (a minoriser of the objective).
+            grad.value = -(s[partial] / sw0[:, None]).sum(axis=0)
         try:
             problem.solve(solver=cp.CLARABEL)
         except cp.SolverError:
@@ -172,15 +171,15 @@ def map_weights(
             raise RuntimeError(f"MAP weight solve failed: {problem.status}")
         w_new = np.clip(np.asarray(w_var.value, float), 0.0, None)
         w_new = w_new / w_new.sum()
-        lp = float(log_posterior(np.clip(w_new, 1e-300, None), values, available, y, alpha, eps))
         if not partial.any():
             w_cur = w_new
             break
-        if lp <= best + tol:
-            if lp >= best:
-                w_cur = w_new
+        lp = float(log_posterior(np.clip(w_new, 1e-300, None), values, available, y, alpha, eps))
+        step = float(np.max(np.abs(w_new - w_cur)))
+        if lp >= best:
+            best, w_cur = lp, w_new
+        if step < tol_w or lp <= best - 1e-12:
             break
-        best, w_cur = lp, w_new
     return w_cur, it
 
 
