@@ -109,8 +109,11 @@ def test_one_camera_model_serves_rows_from_several_cameras():
     assert model.in_front(x).all()
     behind = x2.copy()
     behind[0, :3] = 2 * np.asarray(cam2.position) - x2[0, :3]
-    assert not model.take([3]).in_front(behind)[0]
-    assert np.all(np.isfinite(model.take([3]).h(behind)))
+    one = model.take([3])
+    assert not one.in_front(behind)[0] and not one.valid(behind)[0]
+    assert np.all(np.isfinite(one.h(behind)))
+    np.testing.assert_array_equal(one.jacobian(behind), 0.0)  # no information from behind the camera
+    assert model.valid(x).all()
     assert_jacobian_matches(model, x)
 
 

@@ -18,8 +18,11 @@ Geometry guards (documented, tested): the azimuth Jacobian is singular at
 zero horizontal range; it is evaluated with the horizontal range clamped to
 :data:`MIN_HORIZONTAL_RANGE_M` so values stay finite (the bearing carries no
 information there). Camera points at or behind the image plane are clamped to
-a depth of :data:`MIN_CAMERA_DEPTH_M`; :meth:`CameraPixelModel.in_front` says
-which rows are really visible so the tracker can gate the others out.
+a depth of :data:`MIN_CAMERA_DEPTH_M`, and points far outside the image (beyond
+:data:`CAMERA_FOV_MARGIN` times the corner's normalised radius, where the
+distortion polynomial is meaningless) radially onto that cone; there the
+Jacobian is zero. :meth:`CameraPixelModel.valid` says which rows are inside,
+so the tracker can gate the others out.
 
 The equations are in ``docs/tracking_models.md``.
 """
@@ -49,6 +52,7 @@ __all__ = [
     "DRONE_SIZE_M",
     "MIN_HORIZONTAL_RANGE_M",
     "MIN_CAMERA_DEPTH_M",
+    "CAMERA_FOV_MARGIN",
     "measurement_for",
     "bbox_size_for",
     "drone_size_m",
@@ -58,6 +62,8 @@ __all__ = [
 MIN_HORIZONTAL_RANGE_M = 1e-3
 #: Camera-frame depth (m) to which points at or behind the image plane are clamped.
 MIN_CAMERA_DEPTH_M = 1e-3
+#: The camera model is trusted out to this multiple of the image corner's normalised radius.
+CAMERA_FOV_MARGIN = 1.5
 
 #: Largest physical dimension (m) of drone classes, for bbox-size range evidence.
 #: Typical values: a small quadcopter (DJI Mavic/Phantom class, motor-to-motor
@@ -432,6 +438,14 @@ def _stack_cameras(cameras) -> dict:
         cx=np.array([k.cx for k in K], float),
         cy=np.array([k.cy for k in K], float),
         distortion=np.array([k.distortion for k in K], float),
+        r_max=np.array(
+            [
+                CAMERA_FOV_MARGIN
+                * max(np.hypot(u / k.fx, v / k.fy) for u in (-k.cx, k.width - k.cx) for v in (-k.cy, k.height - k.cy))
+                for k in K
+            ],
+            float,
+        ),
     )
 
 
@@ -474,22 +488,47 @@ class CameraPixelModel(_RowModel):
         """Boolean (...,): the state's position is in front of its camera (depth > clamp)."""
         return self._camera_point(x)[..., 2] > MIN_CAMERA_DEPTH_M
 
+    def valid(self, x) -> np.ndarray:
+        """Boolean (...,): in front of the camera and inside the model's field of validity.
+
+        The validity field is the cone of normalised radius
+        ``CAMERA_FOV_MARGIN`` times the image corner's; outside it the
+        distortion polynomial means nothing (and overflows far out).
+        """
+        pc = self._camera_point(x)
+        Z = np.maximum(pc[..., 2], MIN_CAMERA_DEPTH_M)
+        r = np.hypot(pc[..., 0], pc[..., 1]) / Z
+        return (pc[..., 2] > MIN_CAMERA_DEPTH_M) & (r <= self.cam_r_max)
+
     def _k(self):
         return tuple(self.cam_distortion[:, i] for i in range(5))
 
-    def h(self, x):
-        """Pixel coordinates (..., 2) of the bbox centre predicted for ``x``."""
+    def _normalised(self, x):
+        """Clamped normalised coordinates, camera-frame point, depth and the validity mask."""
         pc = self._camera_point(x)
         Z = np.maximum(pc[..., 2], MIN_CAMERA_DEPTH_M)
-        xd, yd = _distort(pc[..., 0] / Z, pc[..., 1] / Z, self._k())
+        xn, yn = pc[..., 0] / Z, pc[..., 1] / Z
+        r = np.hypot(xn, yn)
+        ok = (pc[..., 2] > MIN_CAMERA_DEPTH_M) & (r <= self.cam_r_max)
+        # Radial clamp onto the validity cone: h stays finite and continuous there.
+        scale = np.where(r > self.cam_r_max, self.cam_r_max / np.maximum(r, 1e-300), 1.0)
+        return xn * scale, yn * scale, pc, Z, ok
+
+    def h(self, x):
+        """Pixel coordinates (..., 2) of the bbox centre predicted for ``x``."""
+        xn, yn, _, _, _ = self._normalised(x)
+        xd, yd = _distort(xn, yn, self._k())
         return np.stack([self.cam_fx * xd + self.cam_cx, self.cam_fy * yd + self.cam_cy], -1)
 
     def jacobian(self, x):
-        """Analytic d(u, v)/dx (..., 2, 6), px per m; zero velocity columns."""
-        pc = self._camera_point(x)
+        """Analytic d(u, v)/dx (..., 2, 6), px per m; zero velocity columns.
+
+        Zero for rows outside :meth:`valid` (behind the camera or far outside
+        the image), so an update there cannot move the state.
+        """
+        xn, yn, pc, Z, ok = self._normalised(x)
         X, Y = pc[..., 0], pc[..., 1]
-        Z = np.maximum(pc[..., 2], MIN_CAMERA_DEPTH_M)
-        a, b, c, d = _distort_jacobian(X / Z, Y / Z, self._k())
+        a, b, c, d = _distort_jacobian(xn, yn, self._k())
         fx, fy = self.cam_fx, self.cam_fy
         duv_dxy = np.stack([np.stack([fx * a, fx * b], -1), np.stack([fy * c, fy * d], -1)], -2)
         zero = np.zeros_like(Z)
@@ -497,6 +536,7 @@ class CameraPixelModel(_RowModel):
             [np.stack([1.0 / Z, zero, -X / (Z * Z)], -1), np.stack([zero, 1.0 / Z, -Y / (Z * Z)], -1)], -2
         )
         J3 = duv_dxy @ dxy_dpc @ np.swapaxes(self.cam_R_cam_to_enu, -1, -2)
+        J3 = np.where(ok[..., None, None], J3, 0.0)
         return np.concatenate([J3, np.zeros(J3.shape[:-1] + (3,))], -1)
 
 
