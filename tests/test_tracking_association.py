@@ -1,0 +1,103 @@
+"""Gating and association: GNN on hand-made costs, JPDA marginals, coarse/chi-square gates."""
+import itertools
+
+import numpy as np
+from scipy.stats import chi2
+
+from droneshield.tracking.association import GNN, JPDA, AssociationProblem, chi2_gate, coarse_gate_pairs
+
+
+def _problem(llr_matrix, pd=0.9):
+    """A problem whose pair LLRs equal ``llr_matrix`` entries (NaN = not gated)."""
+    L = np.asarray(llr_matrix, float)
+    ti, dj = np.nonzero(np.isfinite(L))
+    log_pd = np.full(L.shape[0], np.log(pd))
+    log_clutter = np.zeros(L.shape[1])
+    # llr = log pd + log_lik - log clutter - log(1 - pd)  =>  log_lik = llr - log pd + log(1 - pd)
+    log_lik = L[ti, dj] - np.log(pd) + np.log(1 - pd)
+    return AssociationProblem(L.shape[0], L.shape[1], ti, dj, log_lik, np.zeros(len(ti)), log_pd, log_clutter)
+
+
+def _brute_force_gnn(L):
+    nt, nd = L.shape
+    best, best_set = 0.0, set()
+    for perm in itertools.product(range(-1, nd), repeat=nt):
+        used = [d for d in perm if d >= 0]
+        if len(used) != len(set(used)):
+            continue
+        vals = [L[i, d] for i, d in enumerate(perm) if d >= 0]
+        if any(not np.isfinite(v) for v in vals):
+            continue
+        total = sum(v for v in vals)
+        if total > best + 1e-12:
+            best, best_set = total, {(i, d) for i, d in enumerate(perm) if d >= 0 and L[i, d] > 0}
+    return best_set
+
+
+def test_gnn_assignment_on_hand_made_cost_is_the_global_optimum():
+    nan = np.nan
+    # Greedy would give track 0 detection 0 (llr 9) and leave track 1 with only 1 (llr 1);
+    # the optimum is 0->1 and 1->0 (8 + 8 = 16 > 9 + 1).
+    L = np.array([[9.0, 8.0, nan], [8.0, 1.0, nan], [nan, nan, 5.0]])
+    a = GNN().associate(_problem(L))
+    got = set(zip(a.track.tolist(), a.det.tolist()))
+    assert got == {(0, 1), (1, 0), (2, 2)} == _brute_force_gnn(L)
+    assert np.all(a.weight == 1.0)
+
+
+def test_gnn_matches_brute_force_on_random_sparse_problems():
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        L = rng.normal(2.0, 3.0, size=(4, 4))
+        L[rng.random((4, 4)) < 0.4] = np.nan
+        a = GNN().associate(_problem(L))
+        got = set(zip(a.track.tolist(), a.det.tolist()))
+        score = sum(L[i, d] for i, d in got)
+        ref = _brute_force_gnn(L)
+        assert abs(score - sum(L[i, d] for i, d in ref)) < 1e-9
+
+
+def test_gnn_leaves_a_pair_unassigned_when_miss_plus_clutter_is_more_likely():
+    a = GNN().associate(_problem(np.array([[-0.5]])))
+    assert len(a.track) == 0
+
+
+def test_jpda_marginals_equal_the_enumerated_joint_events():
+    L = np.array([[2.0, 1.0], [1.5, np.nan]])
+    w = np.exp(L)
+    # events: {} , {00}, {01}, {10}, {00,?}: track 1 can only take det 0.
+    events = {(): 1.0, ((0, 0),): w[0, 0], ((0, 1),): w[0, 1], ((1, 0),): w[1, 0], ((0, 1), (1, 0)): w[0, 1] * w[1, 0]}
+    total = sum(events.values())
+    beta = {p: sum(v for e, v in events.items() if p in e) / total for p in [(0, 0), (0, 1), (1, 0)]}
+    a = JPDA().associate(_problem(L))
+    got = {(i, d): wt for i, d, wt in zip(a.track.tolist(), a.det.tolist(), a.weight.tolist())}
+    for p, b in beta.items():
+        assert abs(got[p] - b) < 1e-12
+
+
+def test_coarse_gate_keeps_every_pair_inside_the_chi_square_gate_across_the_azimuth_seam():
+    rng = np.random.default_rng(7)
+    n, m, sigma = 60, 400, np.radians(1.0)
+    zhat = np.column_stack([rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 0.5, n)])
+    zhat[:5, 0] = 2 * np.pi - 0.002  # tracks just west of north
+    z = np.column_stack([rng.uniform(0, 2 * np.pi, m), rng.uniform(0, 0.5, m)])
+    z[:5, 0] = 0.001  # detections just east of north
+    z[:5, 1] = zhat[:5, 1]
+    S = np.eye(2) * (3 * sigma) ** 2
+    gamma = chi2_gate(2, 0.999)
+    radius = np.full(n, np.sqrt(gamma * 9.0))
+    pt, pd = coarse_gate_pairs(zhat, radius, z, np.array([sigma, sigma]), angle_dims=[0])
+    found = set(zip(pt.tolist(), pd.tolist()))
+    d = z[None, :, :] - zhat[:, None, :]
+    d[..., 0] = (d[..., 0] + np.pi) % (2 * np.pi) - np.pi
+    nis = np.einsum("nmi,ij,nmj->nm", d, np.linalg.inv(S), d)
+    inside = set(zip(*np.nonzero(nis <= gamma)))
+    assert inside <= found
+    assert {(i, i) for i in range(5)} <= found  # the seam pairs
+    # ... and the candidate list stays far below all n x m pairs.
+    assert len(found) < 0.05 * n * m
+
+
+def test_gate_threshold_is_the_chi_square_quantile():
+    assert abs(chi2_gate(2, 0.999) - chi2.ppf(0.999, 2)) < 1e-12
+    assert abs(chi2_gate(3, 0.99) - chi2.ppf(0.99, 3)) < 1e-12
