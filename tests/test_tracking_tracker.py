@@ -1,0 +1,219 @@
+"""The streaming Tracker: confirmation, deletion, gating, out-of-sequence, bad input, bounds."""
+import time
+
+import numpy as np
+from scipy.stats import chi2
+
+from _tracking_helpers import by_time, passive_site, radar, simulate
+from droneshield.core.types import Detection, Site
+from droneshield.tracking import Tracker, TrackerConfig, track_file
+
+
+def _radar_run(targets, duration, **kw):
+    site = Site(sensors=(radar(pd=1.0),))
+    dets = simulate(site, targets, duration, offsets=[0.0], seed=kw.pop("seed", 0), **kw)
+    return site, dets
+
+
+def test_m_of_n_confirmation_happens_on_the_mth_hit():
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 6.0)
+    tracker = Tracker(site, confirm={"m": 3, "n": 5})
+    first_confirmed = None
+    for batch in by_time(dets):
+        snaps = tracker.process(batch)
+        if snaps and first_confirmed is None:
+            first_confirmed = snaps[0].t
+    assert first_confirmed == 2.0  # born at t=0 (1 hit), hits at 1 and 2 -> 3 of 3
+
+
+def test_confirmed_track_is_deleted_after_max_misses():
+    # Target 0 vanishes at t=10; target 1 keeps the radar reporting (scans happen).
+    site = Site(sensors=(radar(pd=1.0),))
+    a = simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 10.0, offsets=[0.0], seed=1)
+    b = simulate(site, [((-900.0, -400.0, 80.0), (0.0, 4.0, 0.0))], 30.0, offsets=[0.0], seed=2)
+    tracker = Tracker(site, delete={"max_misses": 4, "max_coast_s": 100.0, "llr_drop": 1e9})
+    deleted_at = None
+    for batch in by_time(sorted(a + b, key=lambda d: d.t)):
+        for s in tracker.process(batch):
+            if s.status == "deleted":
+                deleted_at = batch[0].t
+    # last hit at t=9; misses at 10, 11, 12, 13 -> deleted on the 4th miss
+    assert deleted_at == 13.0
+    assert len(tracker.tracks("confirmed")) == 1
+
+
+def test_gating_rejects_a_far_detection():
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 8.0)
+    tracker = Tracker(site)
+    for batch in by_time(dets):
+        tracker.process(batch)
+    (before,) = tracker.tracks("confirmed")
+    # 200 m off in range: ~66 sigma of the 3 m radar range noise, far outside the 99.9% gate.
+    far = Detection(t=8.0, sensor="r1", id="far", az_deg=dets[-1].az_deg, el_deg=dets[-1].el_deg, range_m=dets[-1].range_m + 200.0)
+    snaps = tracker.process([far])
+    assert snaps == []
+    (after,) = tracker.tracks("confirmed")
+    assert after.t == before.t and after.position == before.position
+    assert tracker.n_tracks == 2  # the far detection started a tentative track instead
+
+
+def _two_sensor_stream(seed=0):
+    site = Site(sensors=(radar("r1", (0.0, 0.0, 0.0), pd=0.95, clutter=1.0), radar("r2", (800.0, -300.0, 0.0), pd=0.95, clutter=1.0)))
+    targets = [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0)), ((-300.0, 600.0, 60.0), (0.0, -6.0, 0.5))]
+    return site, simulate(site, targets, 20.0, period_s=0.5, clutter=1, seed=seed)
+
+
+def test_out_of_sequence_detection_within_lag_gives_the_in_order_estimate():
+    site, dets = _two_sensor_stream()
+    ref = Tracker(site)
+    for batch in by_time(dets):
+        ref.process(batch)
+    # Same data, but every r2 detection between t=10 and 12 arrives 1.5 s late.
+    late = [d for d in dets if d.sensor == "r2" and 10.0 <= d.t < 12.0]
+    late_ids = {d.id for d in late}
+    oos = Tracker(site)
+    pending = []
+    for batch in by_time([d for d in dets if d.id not in late_ids]):
+        t = batch[0].t
+        due = [d for d in late if d.t + 1.5 <= t and d not in pending]
+        pending += due
+        oos.process(due + batch)
+    assert oos.stats["out_of_sequence"] > 0 and oos.stats["replays"] > 0
+    assert oos.stats["too_old"] == 0
+    a, b = ref.tracks("all"), oos.tracks("all")
+    assert [s.track for s in a] == [s.track for s in b]
+    for s, u in zip(a, b):
+        assert s.t == u.t and s.status == u.status
+        np.testing.assert_allclose(s.state, u.state, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(s.covariance_array, u.covariance_array, rtol=0, atol=1e-9)
+
+
+def test_detection_older_than_the_lag_is_counted_not_used():
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 10.0)
+    tracker = Tracker(site, lag_s=2.0)
+    for batch in by_time(dets):
+        tracker.process(batch)
+    (before,) = tracker.tracks("confirmed")
+    old = Detection(t=5.5, sensor="r1", id="old", az_deg=dets[5].az_deg, el_deg=dets[5].el_deg, range_m=dets[5].range_m)
+    tracker.process([old])
+    assert tracker.stats["too_old"] == 1
+    assert tracker.stats["replays"] == 0
+    assert tracker.tracks("confirmed")[0].position == before.position
+
+
+def test_ten_thousand_clutter_detections_in_one_scan_keep_the_track_and_latency_bounded():
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 8.0)
+    tracker = Tracker(site)
+    for batch in by_time(dets):
+        tracker.process(batch)
+    rng = np.random.default_rng(0)
+    truth = simulate(site, [((500.0 + 5 * 8, 300.0, 100.0), (5.0, 0.0, 0.0))], 1.0, offsets=[0.0], seed=9)
+    flood = [Detection(t=8.0, sensor="r1", id=f"c{k}", az_deg=float(rng.uniform(0, 360)), el_deg=float(rng.uniform(0, 40)),
+                       range_m=float(rng.uniform(50, 3000))) for k in range(10_000)]
+    t0 = time.perf_counter()
+    snaps = tracker.process(flood + [Detection(t=8.0, sensor="r1", id="hit", az_deg=truth[0].az_deg, el_deg=truth[0].el_deg, range_m=truth[0].range_m)])
+    elapsed = time.perf_counter() - t0
+    assert [s.track for s in snaps if s.status == "confirmed"] == [0]
+    assert "hit" in snaps[0].detections
+    cap = tracker.config.max_unassociated_per_scan
+    assert tracker.stats["clutter_flood"] >= 10_000 - cap
+    assert tracker.n_tracks <= 1 + cap
+    assert elapsed < 2.0, elapsed  # generous for a shared 2-core CI box; typically well under
+
+
+def test_bad_input_is_counted_per_reason_and_the_rest_processed():
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 5.0)
+    tracker = Tracker(site)
+    good = dets[0]
+    bad = [
+        Detection(t=0.0, sensor="r1", id="n", az_deg=float("nan"), el_deg=1.0, range_m=500.0),
+        Detection(t=0.0, sensor="r1", id="i", az_deg=10.0, el_deg=1.0, range_m=float("inf")),
+        Detection(t=0.0, sensor="ghost", id="u", az_deg=10.0, el_deg=1.0, range_m=500.0),
+        Detection(t=0.0, sensor="r1", id="e", az_deg=10.0, el_deg=95.0, range_m=500.0),
+        Detection(t=1e9, sensor="r1", id="f", az_deg=10.0, el_deg=1.0, range_m=500.0),
+        Detection(t=0.0, sensor="r1", id="m", az_deg=10.0, el_deg=1.0),
+        good,
+        good,  # same id again
+        Detection(t=good.t, sensor="r1", id="copy", az_deg=good.az_deg, el_deg=good.el_deg, range_m=good.range_m),
+    ]
+    tracker.process(bad)
+    st = tracker.stats
+    assert (st["nan"], st["unknown_sensor"], st["angle_out_of_range"], st["future"], st["missing_field"], st["duplicate"]) == (2, 1, 1, 1, 1, 2)
+    assert st["accepted"] == 1 and tracker.n_tracks == 1
+    for batch in by_time(dets[1:]):
+        tracker.process(batch)
+    assert len(tracker.tracks("confirmed")) == 1
+
+
+def test_silent_sensor_loses_no_confirmed_track():
+    site, dets = _two_sensor_stream(seed=3)
+    dets = [d for d in dets if not (d.sensor == "r1" and d.t >= 8.0)]  # r1 goes silent at t=8
+    tracker = Tracker(site)
+    ids_before = None
+    for batch in by_time(dets):
+        tracker.process(batch)
+        if ids_before is None and batch[0].t >= 7.9:
+            ids_before = {s.track for s in tracker.tracks("confirmed")}
+    assert len(ids_before) == 2
+    assert ids_before <= {s.track for s in tracker.tracks("confirmed")}
+
+
+def test_memory_stays_bounded_on_a_long_stream():
+    site = Site(sensors=(radar(pd=0.95, clutter=2.0),))
+    # Targets keep entering and leaving: each lives 40 s.
+    targets = [((-1500.0 + 10 * k, 200.0 * (k % 5), 100.0), (60.0, 0.0, 0.0)) for k in range(12)]
+    dets = []
+    for k, tg in enumerate(targets):
+        part = simulate(site, [tg], 50.0 * (k + 1), offsets=[0.0], seed=k, clutter=2 if k == 0 else 0, start={"r1": 50.0 * k})
+        dets += part
+    dets = simulate(site, [], 600.0, offsets=[0.0], seed=99, clutter=2) + [d for d in dets if "-c" not in str(d.id)]
+    dets.sort(key=lambda d: d.t)
+    tracker = Tracker(site)
+    sizes = []
+    for batch in by_time(dets):
+        tracker.process(batch)
+        sizes.append((tracker.n_tracks, len(tracker._scans), len(tracker._checkpoints), len(tracker._seen)))
+    sizes = np.array(sizes)
+    half = len(sizes) // 2
+    # Every buffer is bounded by the lag / duplicate windows, not by the stream length.
+    assert np.all(sizes[half:].max(axis=0) <= np.maximum(sizes[:half].max(axis=0) * 1.5, 10))
+    assert sizes[-1, 1] <= 3 + tracker.config.lag_s / 1.0 + 1  # scans of one 1 Hz radar in the lag window
+
+
+def test_passive_only_drones_are_confirmed_and_placed_within_their_covariance():
+    site = passive_site()
+    targets = [((600.0, 400.0, 80.0), (8.0, 2.0, 0.0)), ((900.0, 900.0, 60.0), (-5.0, -6.0, 0.0))]
+    dets = simulate(site, targets, 30.0, seed=11)
+    tracker = Tracker(site)
+    first = {}
+    for batch in by_time(dets):
+        for s in tracker.process(batch):
+            first.setdefault(s.track, s.t)
+    conf = tracker.tracks("confirmed")
+    assert len(conf) == 2
+    assert all(t <= 10.0 for t in sorted(first.values())[:2])
+    for s in conf:
+        truth = min((np.array(p) + np.array(v) * s.t for p, v in targets), key=lambda q: np.linalg.norm(q - s.position))
+        e = np.asarray(s.position) - truth
+        assert e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
+
+
+def test_jpda_and_config_objects_are_selectable():
+    site, dets = _two_sensor_stream(seed=5)
+    cfg = TrackerConfig(associator="jpda", confirm={"m": 2, "n": 3})
+    out = track_file(site, dets, cfg)
+    ids = {s.track for s in out if s.status == "confirmed"}
+    assert len(ids) >= 2
+    for s in out:
+        assert np.all(np.linalg.eigvalsh(s.covariance_array) > 0)
+
+
+def test_config_file_and_unknown_keys(tmp_path):
+    p = tmp_path / "trk.yaml"
+    p.write_text("associator: gnn\nlag_s: 1.5\nconfirm: {m: 2, n: 4}\n")
+    t = Tracker(Site(sensors=(radar(),)), str(p))
+    assert t.config.lag_s == 1.5 and t.config.confirm["m"] == 2 and t.config.delete["max_misses"] == 6
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown keys"):
+        TrackerConfig.from_dict({"lagg_s": 1})
