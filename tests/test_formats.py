@@ -655,3 +655,22 @@ def test_merge_config_rejects_a_scalar_where_a_mapping_belongs():
     with pytest.raises(ConfigError) as e:
         merge_config({"tracker": {"a": 1}}, {"tracker": 3}, source="cfg")
     assert str(e.value.issues[0]) == "cfg:1: tracker: expected a mapping, got an integer 3"
+
+
+def test_every_example_in_docs_formats_md_is_valid():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "formats.md").read_text(encoding="utf-8")
+    site_block, *line_blocks = re.findall(r"```json\n(.*?)```", text, re.S)
+    site = F.read_site(io.StringIO(site_block))
+    readers = [
+        lambda s: F.read_detections(s, site=site),
+        F.read_truth,
+        lambda s: F.read_tracks(s, site=site),
+        F.read_assessments,
+    ]
+    assert len(line_blocks) == len(readers)
+    for block, read in zip(line_blocks, readers):
+        res = read(io.StringIO(block))
+        assert res.issues == [] and len(res.records) == block.strip().count("\n") + 1

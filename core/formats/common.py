@@ -253,6 +253,11 @@ def _json_kind(v) -> str:
     return type(v).__name__
 
 
+def got(v) -> str:
+    """How an offending value is described after "got": ``a string "1.5"``, ``a boolean true``, ``null``."""
+    return "null" if v is None else f"{_json_kind(v)} {show(v)}"
+
+
 def show(v) -> str:
     """A short JSON-ish rendering of an offending value for messages."""
     if isinstance(v, float) and not math.isfinite(v):
@@ -330,7 +335,7 @@ class Checker:
         t = type(v)
         if t is not float and t is not int:
             rng = _interval(lo, hi, lo_open, hi_open)
-            self.add(key, f"expected a number{' ' + rng if rng else ''}, got {_json_kind(v)} {show(v)}", v)
+            self.add(key, f"expected a number{' ' + rng if rng else ''}, got {got(v)}", v)
             return None
         if t is float and not math.isfinite(v):
             self.add(key, f"expected a finite number, got {show(v)}", v)
@@ -351,7 +356,7 @@ class Checker:
         if t is float and math.isfinite(v) and v.is_integer():
             v = int(v)
         elif t is not int:
-            self.add(key, f"expected an integer{'' if lo is None else ' >= ' + str(lo)}, got {_json_kind(v)} {show(v)}", v)
+            self.add(key, f"expected an integer{'' if lo is None else ' >= ' + str(lo)}, got {got(v)}", v)
             return None
         if lo is not None and v < lo:
             self.add(key, f"expected an integer >= {lo}, got {show(v)}", v)
@@ -369,7 +374,7 @@ class Checker:
             return None
         if type(v) is not str or not v:
             what = "one of " + ", ".join(choices) if choices else "a non-empty string"
-            self.add(key, f"expected {what}{' or null' if nullable else ''}, got {_json_kind(v)} {show(v)}", v)
+            self.add(key, f"expected {what}{' or null' if nullable else ''}, got {got(v)}", v)
             return None
         if choices is not None and v not in choices:
             self.add(key, f"expected one of {', '.join(choices)}, got {show(v)}", v)
@@ -392,7 +397,7 @@ class Checker:
         t = type(v)
         if (t is str and v) or t is int:
             return v
-        self.add(key, f"expected an id (a non-empty string or an integer), got {_json_kind(v)} {show(v)}", v)
+        self.add(key, f"expected an id (a non-empty string or an integer), got {got(v)}", v)
         return None
 
     # -- arrays --------------------------------------------------------------
@@ -409,14 +414,14 @@ class Checker:
 
     def vector_value(self, key, v, n):
         if type(v) is not list or len(v) != n:
-            got = f"an array of {len(v)}" if type(v) is list else f"{_json_kind(v)} {show(v)}"
-            self.add(key, f"expected an array of {n} finite numbers, got {got}", v)
+            what = f"an array of {len(v)}" if type(v) is list else got(v)
+            self.add(key, f"expected an array of {n} finite numbers, got {what}", v)
             return None
         out = []
         for i, x in enumerate(v):
             t = type(x)
             if (t is not float and t is not int) or (t is float and not math.isfinite(x)):
-                self.add(f"{key}[{i}]", f"expected a finite number, got {_json_kind(x)} {show(x)}", x)
+                self.add(f"{key}[{i}]", f"expected a finite number, got {got(x)}", x)
                 return None
             out.append(float(x))
         return tuple(out)
@@ -429,13 +434,13 @@ class Checker:
                 self.missing(key)
             return ()
         if type(v) is not list:
-            self.add(key, f"expected an array of ids, got {_json_kind(v)} {show(v)}", v)
+            self.add(key, f"expected an array of ids, got {got(v)}", v)
             return None
         for i, x in enumerate(v):
             t = type(x)
             if not ((t is str and x) or (t is int and not strings_only)):
                 kind = "a non-empty string" if strings_only else "an id (a non-empty string or an integer)"
-                self.add(f"{key}[{i}]", f"expected {kind}, got {_json_kind(x)} {show(x)}", x)
+                self.add(f"{key}[{i}]", f"expected {kind}, got {got(x)}", x)
                 return None
         return tuple(v)
 
@@ -449,7 +454,7 @@ class Checker:
         if v is None and nullable:
             return None
         if type(v) is not dict and not isinstance(v, dict):
-            self.add(key, f"expected an object{' or null' if nullable else ''}, got {_json_kind(v)} {show(v)}", v)
+            self.add(key, f"expected an object{' or null' if nullable else ''}, got {got(v)}", v)
             return None
         return v
 

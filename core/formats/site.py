@@ -29,6 +29,7 @@ from .common import (
     _json_default,
     _json_kind,
     duplicate_key_issues,
+    got,
     loads,
     open_text_in,
     open_text_out,
@@ -151,7 +152,7 @@ def _schema_issue(err, source: str, lines) -> FormatIssue | None:
     if kw == "type":
         kinds = expected if isinstance(expected, list) else [expected]
         want = " or ".join(("an " if k in ("object", "array", "integer") else "a ") + k for k in kinds)
-        return FormatIssue(source, line, path, f"expected {want}, got {_json_kind(inst)} {show(inst)}", inst)
+        return FormatIssue(source, line, path, f"expected {want}, got {got(inst)}", inst)
     if kw in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
         op = {"minimum": ">=", "maximum": "<=", "exclusiveMinimum": ">", "exclusiveMaximum": "<"}[kw]
         return FormatIssue(source, line, path, f"expected a number {op} {expected:g}, got {show(inst)}", inst)
