@@ -1,0 +1,56 @@
+"""`droneshield track` end to end: stdin/stdout, bad lines, exit codes."""
+import io
+import json
+import sys
+
+from _tracking_helpers import radar, simulate
+from droneshield.cli import main
+from droneshield.core import formats
+from droneshield.core.types import Site
+
+
+def _files(tmp_path):
+    site = Site(sensors=(radar(pd=1.0, clutter=1.0),))
+    site_path = tmp_path / "site.json"
+    formats.write_site(str(site_path), site)
+    dets = simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 12.0, offsets=[0.0], seed=0, clutter=1)
+    buf = io.StringIO()
+    formats.write_detections(buf, dets)
+    return site_path, buf.getvalue(), dets
+
+
+def test_track_cli_reads_stdin_and_writes_stdout(tmp_path, monkeypatch, capsys):
+    site_path, text, dets = _files(tmp_path)
+    monkeypatch.setattr(sys, "stdin", io.StringIO(text))
+    rc = main(["track", "--site", str(site_path), "--detections", "-", "--out", "-"])
+    out, err = capsys.readouterr()
+    assert rc == 0
+    result = formats.read_tracks(io.StringIO(out))
+    assert result.issues == []
+    rows = result.records
+    assert rows and all(r.status == "confirmed" for r in rows)
+    assert len({r.track for r in rows}) == 1
+    # Every update carries its covariance, the detection ids used and the sensor.
+    ids = {d.id for d in dets}
+    for r in rows:
+        assert r.covariance_array.shape == (6, 6)
+        assert r.sensors == ("r1",) and len(r.detections) == 1 and r.detections[0] in ids
+    # confirmed at the 3rd scan (t = 2), then one row per scan up to t = 11
+    assert [r.t for r in rows] == [float(t) for t in range(2, 12)]
+    summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
+    assert summary["snapshots_written"] == len(rows) and summary["bad_lines"] == 0
+
+
+def test_track_cli_reports_bad_lines_and_exits_1(tmp_path, monkeypatch, capsys):
+    site_path, text, _ = _files(tmp_path)
+    lines = text.splitlines()
+    lines.insert(3, '{"t": 0.5, "sensor": "r1", "az_deg": "north"}')
+    lines.insert(5, '{"t": 0.6, "sensor": "nope", "az_deg": 10, "el_deg": 1, "range_m": 100}')
+    det_path = tmp_path / "d.jsonl"
+    det_path.write_text("\n".join(lines) + "\n")
+    out_path = tmp_path / "tracks.jsonl"
+    rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(out_path)])
+    _, err = capsys.readouterr()
+    assert rc == 1
+    assert f"{det_path}:4:" in err  # file:line of the bad line
+    assert formats.read_tracks(str(out_path)).records  # the rest was tracked
