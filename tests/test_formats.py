@@ -408,6 +408,14 @@ def test_each_site_rule_names_the_json_path(mutate, field, words):
         F.site_from_dict(doc)
 
 
+def test_every_missing_camera_field_is_named():
+    doc = json.loads(site_text())
+    for k in ("intrinsics", "sigma_px", "orientation_deg"):
+        doc["sensors"][3].pop(k)
+    fields = sorted(i.field for i in site_issues(doc))
+    assert fields == ["sensors[3].intrinsics", "sensors[3].orientation_deg", "sensors[3].sigma_px"]
+
+
 def test_site_nan_is_reported_with_path_and_line_and_all_issues_are_listed_together():
     text = site_text().replace('"sigma_px": 2.5', '"sigma_px": NaN').replace('"radius_m": 150.0', '"radius_m": -1')
     with pytest.raises(F.FormatError) as e:

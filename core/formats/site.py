@@ -141,8 +141,10 @@ def _schema_issue(err, source: str, lines) -> FormatIssue | None:
     path = _path_str(err.absolute_path)
     kw, expected, inst = err.validator, err.validator_value, err.instance
     if kw == "required":
+        # jsonschema raises one error per missing property: "'sigma_px' is a required property".
+        m = re.match(r"^'(.+)' is a required property", err.message)
         missing = [k for k in expected if isinstance(inst, dict) and k not in inst]
-        key = missing[0] if missing else "?"
+        key = m.group(1) if m else (missing[0] if missing else "?")
         field = f"{path}.{key}" if path else key
         why = ""
         if "then" in err.schema_path and isinstance(inst, dict):
@@ -200,7 +202,7 @@ def check_site_dict(doc, source: str, lines: dict[str, int] | None = None) -> li
         if _path_str(err.absolute_path) in skip:
             continue
         issue = _schema_issue(err, source, lines)
-        if issue is not None:
+        if issue is not None and issue not in issues:
             issues.append(issue)
     for group in ("sensors", "assets"):
         items = doc.get(group)
