@@ -22,8 +22,9 @@ Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
 
 **Missing, not zero.** E_m is ``None`` (missing) when no sensor of that type
 covered the track long enough to expect a detection (``e_m < min_expected``
-and nothing was received), when every covering camera is blind (night without
-``night_vision``/``thermal`` in the sensor's ``extra``), and for RF when RF is
+and nothing was received), for a silent camera at night (darkness, not absence,
+explains the silence; a camera with ``night_vision``/``thermal`` in its
+``extra`` is exempt; detections it does make at night are used), and for RF when RF is
 silent: a frequency-hopping, encrypted or autonomous drone emits nothing the DF
 sensor can classify, so RF silence is the FHSS blind spot of the paper, not
 evidence of absence (``rf_silence_is_missing``, default True). Acoustic and
@@ -42,8 +43,10 @@ Context C in [0, 1] (high = threatening):
   :math:`c_p = \\exp(-d / L_p)` (d = distance outside the asset's radius, m),
   :math:`c_a = \\mathrm{clip}(v_c / v_0, 0, 1)\\exp(-\\tau / \\tau_0)` (closing
   speed :math:`v_c` m/s, time to the radius :math:`\\tau = d / v_c` s) and
-  :math:`c_n` = 1 at night, 0 by day (time of day from ``site.extra
-  ["time_of_day_h"]``, the local hour at t = 0; unknown -> that part dropped).
+  :math:`c_n` = 1 at night, 0 by day (from ``site.extra["time_of_day_h"]``,
+  the local hour at t = 0, or a ``"day"``/``"night"`` label in
+  ``site.extra["time_of_day"]`` or ``site.extra["environment"]``; unknown ->
+  that part dropped).
   No assets and unknown time of day -> C is missing.
 """
 from __future__ import annotations
@@ -65,6 +68,7 @@ __all__ = [
     "context_score",
     "evidence_for_tracks",
     "local_hour",
+    "site_is_night",
 ]
 
 MODALITY_SENSOR_TYPE = {"rf": "rf", "acoustic": "acoustic", "visual": "camera"}
@@ -129,6 +133,22 @@ def local_hour(site: Site, t_s: float) -> float | None:
     return float((float(h0) + t_s / 3600.0) % 24.0)
 
 
+def site_is_night(site: Site, t_s: float, night_hours: tuple[float, float] = (19.0, 6.0)) -> bool | None:
+    """Whether it is night at ``t_s`` (s): from the hour (``time_of_day_h``) or a ``"day"``/``"night"`` label
+    in ``site.extra["time_of_day"]`` or ``site.extra["environment"]["time_of_day"]``; None if unknown."""
+    hour = local_hour(site, t_s)
+    if hour is not None:
+        return _is_night(hour, night_hours)
+    extra = site.extra or {}
+    label = extra.get("time_of_day")
+    env = extra.get("environment")
+    if label is None and isinstance(env, Mapping):
+        label = env.get("time_of_day")
+    if isinstance(label, str) and label.lower() in ("day", "night"):
+        return label.lower() == "night"
+    return None
+
+
 def _is_night(hour: float | None, night_hours: tuple[float, float]) -> bool | None:
     if hour is None:
         return None
@@ -140,13 +160,13 @@ def context_score(
     position_enu_m: np.ndarray,
     velocity_enu_mps: np.ndarray,
     site: Site,
-    hour: float | None,
+    night: bool | None,
     config: EvidenceConfig = EvidenceConfig(),
 ) -> float | None:
-    """C_context in [0, 1] from proximity/closing speed to the site's assets and the hour.
+    """C_context in [0, 1] from proximity/closing speed to the site's assets and night (True/False/None).
 
     ``position_enu_m`` / ``velocity_enu_mps``: (3,) ENU. See the module docstring for
-    the formula. Returns None when no part is known (no assets, hour unknown).
+    the formula. Returns None when no part is known (no assets, time of day unknown).
     """
     w_p, w_a, w_n = config.context_part_weights
     num, den = 0.0, 0.0
@@ -164,7 +184,6 @@ def context_score(
         per_asset = (w_p * c_p + w_a * c_a) / max(w_p + w_a, 1e-12)
         num += (w_p + w_a) * float(np.max(per_asset))
         den += w_p + w_a
-    night = _is_night(hour, config.night_hours)
     if night is not None:
         num += w_n * float(night)
         den += w_n
@@ -274,8 +293,7 @@ class EvidenceBuilder:
             if m is not None:
                 by_mod[m].append(d)
 
-        hour = local_hour(self.site, t)
-        night = _is_night(hour, cfg.night_hours)
+        night = site_is_night(self.site, t, cfg.night_hours)
         values: dict[str, float | None] = {}
         missing: dict[str, str] = {}
         counts: dict[str, tuple[int, float]] = {}
@@ -287,18 +305,17 @@ class EvidenceBuilder:
                 if s.type != stype:
                     continue
                 n_sensors += 1
-                if stype == "camera" and night and not (s.extra.get("night_vision") or s.extra.get("thermal")):
-                    blind += 1
-                    continue
                 cov = _covers(s, positions)
+                if stype == "camera" and night and not (s.extra.get("night_vision") or s.extra.get("thermal")):
+                    blind += int(np.any(cov))
                 expected += s.p_detect * float(np.sum(dt[cov])) / max(s.scan_period_s, 1e-9)
             received = by_mod[m]
             counts[m] = (len(received), expected)
             if not received:
                 if n_sensors == 0:
                     missing[m] = "no sensor of this type"
-                elif blind == n_sensors:
-                    missing[m] = "night: camera blind"
+                elif blind > 0:
+                    missing[m] = "night: camera silence is not evidence"
                 elif expected < cfg.min_expected:
                     missing[m] = "not in coverage"
                 elif m == "rf" and cfg.rf_silence_is_missing:
@@ -316,7 +333,7 @@ class EvidenceBuilder:
         if cooperative:
             values["context"] = 0.0
         else:
-            values["context"] = context_score(pos, vel, self.site, hour, cfg)
+            values["context"] = context_score(pos, vel, self.site, night, cfg)
             if values["context"] is None:
                 missing["context"] = "no assets and unknown time of day"
         return TrackEvidence(

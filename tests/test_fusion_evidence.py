@@ -90,7 +90,7 @@ def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_missing
     assert ev.rf is None and "FHSS" in ev.missing["rf"]
 
 
-def test_camera_is_missing_at_night_and_silent_camera_by_day_is_zero_evidence():
+def test_silent_camera_is_missing_at_night_and_zero_evidence_by_day():
     snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_rf(0.9)])
     b_night, b_day = EvidenceBuilder(_site(time_of_day_h=23.0), dets), EvidenceBuilder(_site(time_of_day_h=12.0), dets)
     night = [b_night.update(s) for s in snaps][-1]
@@ -137,3 +137,11 @@ def test_assess_rows_say_what_was_renormalised_and_escalate_an_inbound_drone():
     assert first.extra["fusion"]["renormalised_over"] == ["rf", "visual", "context"]
     assert last.threat > first.threat
     assert last.alert == "CRITICAL"
+
+
+def test_camera_detections_made_at_night_are_still_used():
+    snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_cam(0.5, "drone")])
+    b = EvidenceBuilder(Site(_site().sensors, HQ, extra={"environment": {"time_of_day": "night"}}), dets)
+    ev = [b.update(s) for s in snaps][-1]
+    assert ev.visual == pytest.approx(0.5)
+    assert "visual" not in ev.missing

@@ -35,6 +35,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-age-s", type=float, default=2.0, help="a track with no snapshot for longer is not reported (default 2)"
     )
     parser.add_argument("--kinds", default=None, help="comma-separated truth kinds to score (e.g. drone); default all")
+    # Assessments part (fusion engineer): droneshield.evaluation.fusion_metrics.evaluate_assessments_cli.
+    parser.add_argument("--assessments", help="assessments.jsonl from `droneshield assess` (needs --tracks, --detections)")
+    parser.add_argument("--detections", help="detections.jsonl (its truth_id fields label each track)")
+    parser.add_argument("--task", choices=["detection", "threat"], default="detection",
+                        help="assessments: drone vs confusers (detection) or hostile intent (threat)")
+    parser.add_argument("--roc-plot", help="assessments: write the ROC curves of the ablations to this PNG")
+    parser.add_argument("--no-cv", action="store_true", help="assessments: skip the 5-fold cross-validation")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,6 +68,12 @@ def run(args: argparse.Namespace) -> int:
         had_issues |= _report(tracks.issues)
         result.update(_score_tracks(args, truth.records, tracks.records, site))
     # The assessments part (``--assessments``) adds its keys to ``result`` here.
+    if getattr(args, "assessments", None) is not None:
+        from droneshield.evaluation.fusion_metrics import evaluate_assessments_cli
+
+        part, bad = evaluate_assessments_cli(args, truth.records)
+        had_issues |= bad
+        result.update(part)
 
     print(json.dumps(result, allow_nan=False))
     return 1 if had_issues else 0

@@ -399,15 +399,43 @@ def evaluate_assessments(assessments, tracks, detections, truth, task: str = "de
 
 
 def dumps(obj) -> str:
-    """JSON with NaN written as null."""
-    def clean(o):
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        if isinstance(o, dict):
-            return {k: clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        return o
+    """JSON with NaN/inf written as null."""
+    return json.dumps(_clean_nan(obj), allow_nan=False)
 
-    return json.dumps(clean(obj), allow_nan=False)
 
+
+def _clean_nan(o):
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _clean_nan(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean_nan(v) for v in o]
+    return o
+
+
+def evaluate_assessments_cli(args, truth_records) -> tuple[dict, bool]:
+    """``droneshield evaluate --assessments A --tracks T --detections D --truth X`` part.
+
+    Returns (result keys, had_issues). Bad lines are printed on stderr. The track
+    and detection files give each track its truth object (majority ``truth_id``).
+    """
+    import sys
+
+    from droneshield.core import formats
+
+    missing = [f"--{n}" for n in ("tracks", "detections") if getattr(args, n, None) is None]
+    if missing:
+        raise ValueError(f"--assessments needs {' and '.join(missing)} (to find each track's truth object)")
+    site = formats.read_site(args.site) if getattr(args, "site", None) else None
+    res_a = formats.read_assessments(args.assessments)
+    res_t = formats.read_tracks(args.tracks, site=site)
+    res_d = formats.read_detections(args.detections, site=site)
+    bad = False
+    for issue in list(res_a.issues) + list(res_t.issues) + list(res_d.issues):
+        print(str(issue), file=sys.stderr)
+        bad = True
+    out = evaluate_assessments(res_a.records, res_t.records, res_d.records, truth_records,
+                               task=getattr(args, "task", "detection") or "detection",
+                               roc_path=getattr(args, "roc_plot", None), cv=not getattr(args, "no_cv", False))
+    return _clean_nan(out), bad
