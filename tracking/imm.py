@@ -168,9 +168,15 @@ class IMM:
         w = joint / np.maximum(c, _MU_FLOOR)[:, None, :]  # mu_{i|j}
         wT = np.swapaxes(w, 1, 2)  # (n, j, i)
         x0 = wT @ state.x  # (n, j, d)
-        dx = state.x[:, None, :, :] - x0[:, :, None, :]  # (n, j, i, d)
-        spread = dx[..., :, None] * dx[..., None, :]
-        P0 = np.sum(wT[..., None, None] * (state.P[:, None] + spread), axis=2)
+        # P0_j = sum_i w_ij [P_i + (x_i - x0_j)(.)^T], evaluated about the track's
+        # mode-averaged mean xr so the outer products stay small (no cancellation):
+        # = sum_i w_ij [P_i + dx_i dx_i^T] - dm_j dm_j^T, dx_i = x_i - xr, dm_j = x0_j - xr.
+        n, M, d = state.x.shape
+        xr = (state.mu[:, None, :] @ state.x)[:, 0, :]
+        dx = state.x - xr[:, None, :]
+        dm = x0 - xr[:, None, :]
+        second = (state.P + dx[..., :, None] * dx[..., None, :]).reshape(n, M, d * d)
+        P0 = (wT @ second).reshape(n, M, d, d) - dm[..., :, None] * dm[..., None, :]
         P0 = 0.5 * (P0 + np.swapaxes(P0, -1, -2))
         return x0, P0, c / np.sum(c, axis=1, keepdims=True)
 
