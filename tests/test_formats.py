@@ -670,7 +670,7 @@ def test_every_example_in_docs_formats_md_is_valid():
     import re
 
     text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "formats.md").read_text(encoding="utf-8")
-    site_block, *line_blocks = re.findall(r"```json\n(.*?)```", text, re.S)
+    site_block, *line_blocks = re.findall(r"```json\n(.*?)```", text, re.DOTALL)
     site = F.read_site(io.StringIO(site_block))
     readers = [
         lambda s: F.read_detections(s, site=site),
@@ -682,3 +682,34 @@ def test_every_example_in_docs_formats_md_is_valid():
     for block, read in zip(line_blocks, readers):
         res = read(io.StringIO(block))
         assert res.issues == [] and len(res.records) == block.strip().count("\n") + 1
+
+
+def _finite(lo=None, hi=None, **kw):
+    from hypothesis import strategies as st
+
+    return st.floats(min_value=lo, max_value=hi, allow_nan=False, allow_infinity=False, **kw)
+
+
+def test_any_valid_detection_round_trips_bit_exactly():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    az = _finite(0.0, 360.0, exclude_max=True)
+    el = _finite(-90.0, 90.0)
+
+    @settings(max_examples=200, deadline=None)
+    @given(t=_finite(), az=az, el=el, rng=_finite(0.0, 1e7, exclude_min=True), conf=_finite(0.0, 1.0),
+           ident=st.one_of(st.integers(), st.text(min_size=1, max_size=8)),
+           extra=st.dictionaries(st.text(min_size=1, max_size=5).filter(lambda k: k not in F.detections.KNOWN),
+                                 st.one_of(st.none(), st.integers(), _finite(), st.text(max_size=5)), max_size=3))
+    def check(t, az, el, rng, conf, ident, extra):
+        det = Detection(t=t, sensor="rad1", id=ident, confidence=conf, az_deg=az, el_deg=el, range_m=rng, extra=extra)
+        buf = io.StringIO()
+        F.write_detections(buf, [det])
+        res = F.read_detections(io.StringIO(buf.getvalue()), site=make_site())
+        assert res.issues == []
+        (back,) = res.records
+        assert back == det and back.extra == extra
+        assert math.copysign(1.0, back.t) == math.copysign(1.0, t)  # even the sign of -0.0 survives
+
+    check()

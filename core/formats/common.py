@@ -121,7 +121,7 @@ class open_text_in:
         if isinstance(a, (str, os.PathLike)):
             if str(a) == "-":
                 return sys.stdin, name
-            self._stream = open(a, "r", encoding="utf-8")
+            self._stream = open(a, encoding="utf-8-sig")  # a leading BOM is not part of the data
             self._close = True
             return self._stream, name
         if hasattr(a, "read") or hasattr(a, "__iter__"):
