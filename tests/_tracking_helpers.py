@@ -7,7 +7,6 @@ emission time) plus Gaussian noise of the sensor's sigma.
 from __future__ import annotations
 
 import numpy as np
-
 from droneshield.core.angles import az_el_range_from_enu
 from droneshield.core.types import Detection, Sensor, Site
 

@@ -4,9 +4,10 @@ import json
 import sys
 
 from _tracking_helpers import radar, simulate
-from droneshield.cli import main
 from droneshield.core import formats
 from droneshield.core.types import Site
+
+from droneshield.cli import main
 
 
 def _files(tmp_path):

@@ -2,9 +2,14 @@
 import itertools
 
 import numpy as np
+from droneshield.tracking.association import (
+    GNN,
+    JPDA,
+    AssociationProblem,
+    chi2_gate,
+    coarse_gate_pairs,
+)
 from scipy.stats import chi2
-
-from droneshield.tracking.association import GNN, JPDA, AssociationProblem, chi2_gate, coarse_gate_pairs
 
 
 def _problem(llr_matrix, pd=0.9):

@@ -1,11 +1,10 @@
 """Track initiation: triangulation, ghost rejection, range-parameterised and single-point starts."""
 import numpy as np
-from scipy.stats import chi2
-
 from _tracking_helpers import by_time, observe, radar, rf, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker
 from droneshield.tracking.initiation import AutoInitiator, single_point, triangulate
+from scipy.stats import chi2
 
 
 def test_triangulation_of_known_point_from_three_bearings_is_within_its_covariance():
@@ -17,7 +16,7 @@ def test_triangulation_of_known_point_from_three_bearings_is_within_its_covarian
     nees = []
     for k in range(300):
         dets = [Detection(t=0.0, sensor=s.id, id=f"{s.id}{k}", **observe(s, truth, np.zeros(3), 0.0, rng)) for s in site.sensors]
-        x, P, cost, dof = triangulate(site, dets, 0.0, x0=np.concatenate([truth + 30.0, np.zeros(3)]))
+        x, P, _, dof = triangulate(site, dets, 0.0, x0=np.concatenate([truth + 30.0, np.zeros(3)]))
         e = x[:3] - truth
         nees.append(e @ np.linalg.solve(P[:3, :3], e))
         assert dof == 3
@@ -95,7 +94,7 @@ def test_acoustic_bearings_are_triangulated_at_emission_time():
     p, v = np.array([600.0, 700.0, 100.0]), np.array([40.0, 0.0, 0.0])
     rng = np.random.default_rng(2)
     dets = [Detection(t=0.0, sensor=s.id, id=s.id, **observe(s, p, v, 0.0, rng, noise=False)) for s in site.sensors]
-    x, P, cost, dof = triangulate(site, dets, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
+    x, P, _, _ = triangulate(site, dets, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
     e = x[:3] - p
     assert e @ np.linalg.solve(P[:3, :3], e) <= chi2.ppf(0.999, 3)
     assert np.linalg.norm(e) < 5.0  # noise-free: only the linearisation error is left

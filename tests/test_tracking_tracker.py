@@ -2,11 +2,10 @@
 import time
 
 import numpy as np
-from scipy.stats import chi2
-
 from _tracking_helpers import by_time, passive_site, radar, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
+from scipy.stats import chi2
 
 
 def _radar_run(targets, duration, **kw):

@@ -29,9 +29,10 @@ Both work per connected cluster of the gated bipartite graph.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -43,15 +44,15 @@ from scipy.stats import chi2
 from .config import register
 
 __all__ = [
-    "AssociationProblem",
-    "Assignment",
-    "Associator",
     "GNN",
     "JPDA",
+    "Assignment",
+    "AssociationProblem",
+    "Associator",
     "chi2_gate",
+    "clusters",
     "coarse_gate_pairs",
     "pair_llr",
-    "clusters",
 ]
 
 
@@ -105,7 +106,7 @@ class Assignment:
     weight: np.ndarray
 
     @classmethod
-    def empty(cls) -> "Assignment":
+    def empty(cls) -> Assignment:
         z = np.zeros(0, dtype=np.int64)
         return cls(z, z.copy(), np.zeros(0))
 

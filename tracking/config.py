@@ -27,19 +27,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, Mapping
+from typing import Any
 
 __all__ = [
-    "TrackerConfig",
     "DEFAULT_CONFIRM",
     "DEFAULT_DELETE",
     "DEFAULT_INIT",
     "REGISTRY",
+    "TrackerConfig",
+    "load_tracker_config",
     "register",
     "resolve",
-    "load_tracker_config",
 ]
 
 DEFAULT_CONFIRM: Mapping[str, Any] = {
@@ -153,7 +154,7 @@ class TrackerConfig:
             raise ValueError("tracker config: " + "; ".join(problems))
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any] | None = None, **overrides) -> "TrackerConfig":
+    def from_dict(cls, d: Mapping[str, Any] | None = None, **overrides) -> TrackerConfig:
         """Build from a mapping (e.g. parsed YAML) plus keyword overrides; unknown keys raise ValueError."""
         merged = {**dict(d or {}), **overrides}
         if "tracker" in merged and isinstance(merged["tracker"], Mapping) and len(merged) == 1:
@@ -164,11 +165,11 @@ class TrackerConfig:
             raise ValueError(f"tracker config: unknown keys {unknown}; expected some of {sorted(names)}")
         return cls(**merged)
 
-    def replace(self, **overrides) -> "TrackerConfig":
+    def replace(self, **overrides) -> TrackerConfig:
         """A copy with some keys changed (nested dicts are merged onto the defaults)."""
         return TrackerConfig.from_dict({**self.to_dict(), **overrides})
 
-    def to_dict(self) -> Dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """Plain dict (components that are objects appear as their class name)."""
         out = {}
         for f in dataclasses.fields(self):
@@ -182,7 +183,9 @@ class TrackerConfig:
 def _read_config_file(path: str | Path) -> Mapping[str, Any]:
     """Parse a YAML or JSON config file via the core loader when present."""
     try:
-        from droneshield.core.config import load_config  # written by the formats engineer
+        from droneshield.core.config import (
+            load_config,  # written by the formats engineer
+        )
     except ImportError:
         load_config = None
     if load_config is not None:
@@ -204,7 +207,7 @@ def load_tracker_config(config: Any = None, **overrides) -> TrackerConfig:
     if isinstance(config, (str, Path)):
         data = _read_config_file(config)
         if not isinstance(data, Mapping):
-            raise ValueError(f"{config}: tracker config must be a mapping, got {type(data).__name__}")
+            raise ValueError(f"{config}: tracker config must be a mapping, got {type(data).__name__}")  # noqa: TRY004 (the CLI reports ValueError as one line)
         return TrackerConfig.from_dict(data, **overrides)
     if isinstance(config, Mapping):
         return TrackerConfig.from_dict(config, **overrides)
@@ -212,7 +215,7 @@ def load_tracker_config(config: Any = None, **overrides) -> TrackerConfig:
 
 
 # kind -> name -> factory(**params)
-REGISTRY: Dict[str, Dict[str, Callable[..., Any]]] = {"motion": {}, "filter": {}, "associator": {}, "initiator": {}}
+REGISTRY: dict[str, dict[str, Callable[..., Any]]] = {"motion": {}, "filter": {}, "associator": {}, "initiator": {}}
 
 
 def register(kind: str, name: str):

@@ -44,24 +44,24 @@ How a new track starts, by what sees it:
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, List, Mapping, Protocol, Sequence, Tuple
+from typing import Protocol
 
 import numpy as np
-from scipy.stats import chi2
-
 from droneshield.core.types import Detection, Sensor, Site
+from scipy.stats import chi2
 
 from .config import DEFAULT_INIT, register
 
 __all__ = [
-    "NewTrack",
-    "Initiator",
-    "AutoInitiator",
-    "triangulate",
-    "single_point",
-    "bearing_of",
     "PASSIVE_TYPES",
+    "AutoInitiator",
+    "Initiator",
+    "NewTrack",
+    "bearing_of",
+    "single_point",
+    "triangulate",
 ]
 
 PASSIVE_TYPES = ("rf", "acoustic", "camera")
@@ -77,11 +77,11 @@ class NewTrack:
     t: float
     x: np.ndarray
     P: np.ndarray
-    detections: Tuple[Detection, ...]
+    detections: tuple[Detection, ...]
     group: int = -1
 
     @property
-    def sensors(self) -> Tuple[str, ...]:
+    def sensors(self) -> tuple[str, ...]:
         return tuple(sorted({d.sensor for d in self.detections}))
 
 
@@ -95,7 +95,7 @@ class Initiator(Protocol):
     ``restore(s)`` when present, else with :func:`copy.deepcopy`.
     """
 
-    def propose(self, t_s: float, detections: Sequence[Detection]) -> List[NewTrack]: ...
+    def propose(self, t_s: float, detections: Sequence[Detection]) -> list[NewTrack]: ...
 
 
 # ---------------------------------------------------------------------------
@@ -177,7 +177,7 @@ def triangulate(
     t_ref_s: float,
     x0: np.ndarray | None = None,
     velocity_sigma_mps: float = 20.0,
-    height_prior: Tuple[float, float] | None = None,
+    height_prior: tuple[float, float] | None = None,
     iterations: int = 10,
     velocity_prior_mps: Sequence[float] | None = None,
 ):
@@ -271,11 +271,11 @@ class _Pending:
     sensor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     dets: list = field(default_factory=list)
 
-    def take(self, keep: np.ndarray) -> "_Pending":
+    def take(self, keep: np.ndarray) -> _Pending:
         idx = np.flatnonzero(keep)
         return _Pending(self.t[idx], self.az[idx], self.el[idx], self.sig_az[idx], self.sig_el[idx], self.sensor[idx], [self.dets[i] for i in idx])
 
-    def concat(self, other: "_Pending") -> "_Pending":
+    def concat(self, other: _Pending) -> _Pending:
         return _Pending(
             np.concatenate([self.t, other.t]),
             np.concatenate([self.az, other.az]),
@@ -333,9 +333,9 @@ class AutoInitiator:
         self._last_seen = last.copy()
 
     # -- main entry ----------------------------------------------------------
-    def propose(self, t_s: float, detections: Sequence[Detection]) -> List[NewTrack]:
+    def propose(self, t_s: float, detections: Sequence[Detection]) -> list[NewTrack]:
         """New tracks from one scan's unassociated detections at ``t_s`` (s)."""
-        out: List[NewTrack] = []
+        out: list[NewTrack] = []
         p = self.p
         passive = []
         for det in detections:
@@ -546,7 +546,7 @@ class AutoInitiator:
         old = self.pending
         started = np.zeros(len(new), bool)
         consumed = np.zeros(len(old), bool)
-        tracks: List[NewTrack] = []
+        tracks: list[NewTrack] = []
         if len(old) == 0:
             return started, consumed, tracks
         rate = np.radians(p["max_speed_mps"] / max(p["rp_min_range_m"], 1.0))
@@ -566,7 +566,7 @@ class AutoInitiator:
             self.stats["rp_groups"] += 1
         return started, consumed, tracks
 
-    def _rp_group(self, new: _Pending, a: int) -> List[NewTrack]:
+    def _rp_group(self, new: _Pending, a: int) -> list[NewTrack]:
         p = self.p
         s = int(new.sensor[a])
         sensor = self._sensors[s]
@@ -602,7 +602,7 @@ class AutoInitiator:
         return out
 
 
-def detections_by_sensor(detections: Iterable[Detection]) -> Mapping[str, List[Detection]]:
+def detections_by_sensor(detections: Iterable[Detection]) -> Mapping[str, list[Detection]]:
     """Group detections by sensor id (insertion order kept)."""
     out: dict = {}
     for d in detections:

@@ -27,12 +27,12 @@ Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
-__all__ = ["ScoreRules", "record_opportunity", "TENTATIVE", "CONFIRMED", "DELETED", "STATUS_NAMES"]
+__all__ = ["CONFIRMED", "DELETED", "STATUS_NAMES", "TENTATIVE", "ScoreRules", "record_opportunity"]
 
 TENTATIVE, CONFIRMED, DELETED = 0, 1, 2
 STATUS_NAMES = ("tentative", "confirmed", "deleted")
@@ -58,7 +58,7 @@ class ScoreRules:
     tentative_max_coast_s: float = 3.0
 
     @classmethod
-    def from_config(cls, confirm: Mapping, delete: Mapping) -> "ScoreRules":
+    def from_config(cls, confirm: Mapping, delete: Mapping) -> ScoreRules:
         return cls(
             m=int(confirm["m"]),
             n=int(confirm["n"]),

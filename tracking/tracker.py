@@ -41,19 +41,26 @@ import copy
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field
-from typing import Any, Dict, Iterable, List, Optional, Sequence
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-
 from droneshield.core.types import Detection, Site, TrackState
 
 from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
 from .initiation import NewTrack
-from .scoring import CONFIRMED, DELETED, STATUS_NAMES, TENTATIVE, ScoreRules, record_opportunity
+from .scoring import (
+    CONFIRMED,
+    DELETED,
+    STATUS_NAMES,
+    TENTATIVE,
+    ScoreRules,
+    record_opportunity,
+)
 
-__all__ = ["Tracker", "track_file", "REJECT_REASONS"]
+__all__ = ["REJECT_REASONS", "Tracker", "track_file"]
 
 REJECT_REASONS = (
     "invalid",
@@ -79,7 +86,7 @@ class _Scan:
 
     t: float
     sensor: str
-    dets: List[Detection]
+    dets: list[Detection]
     new: bool = True
 
     @property
@@ -109,7 +116,7 @@ class _Estimator:
     def columns(self) -> tuple:
         return ("x", "P", "mu") if self.imm is not None else ("x", "P")
 
-    def init(self, x6: np.ndarray, P6: np.ndarray) -> Dict[str, np.ndarray]:
+    def init(self, x6: np.ndarray, P6: np.ndarray) -> dict[str, np.ndarray]:
         k, d = len(x6), self.d
         x = np.zeros((k, d))
         P = np.zeros((k, d, d))
@@ -153,7 +160,7 @@ class _Estimator:
         return {"x": st.x, "P": st.P, "mu": st.mu}, ll
 
 
-def _take(cols: Dict[str, np.ndarray], idx) -> Dict[str, np.ndarray]:
+def _take(cols: dict[str, np.ndarray], idx) -> dict[str, np.ndarray]:
     return {k: v[idx] for k, v in cols.items()}
 
 
@@ -195,7 +202,7 @@ class Tracker:
         self._est = _Estimator(self.motion, self.filter)
         self._clutter = {sid: self._clutter_density(s) for sid, s in self._sensors.items()}
         init = cfg.initiator
-        if isinstance(init, str) or isinstance(init, dict):
+        if isinstance(init, (str, dict)):
             spec = {"name": init} if isinstance(init, str) else dict(init)
             params = {**cfg.init, **{k: v for k, v in spec.items() if k != "name"}}
             self.initiator = resolve("initiator", {"name": spec["name"], **params})
@@ -208,14 +215,14 @@ class Tracker:
         self._next_id = 0
         self._now = -math.inf  # newest scan time processed
         self._last_key = None
-        self._scans: List[_Scan] = []  # scans of the lag window, sorted by key
+        self._scans: list[_Scan] = []  # scans of the lag window, sorted by key
         self._checkpoints: deque = deque()  # (key, state) taken before processing the scan with that key
         self._last_checkpoint_t = -math.inf
-        self._seen: Dict[Any, float] = {}
+        self._seen: dict[Any, float] = {}
         self._seen_order: deque = deque()
-        self._emit: Optional[list] = None
+        self._emit: list | None = None
         self._timings: deque = deque(maxlen=int(cfg.timing_window))
-        self.stats: Dict[str, Any] = {r: 0 for r in REJECT_REASONS}
+        self.stats: dict[str, Any] = {r: 0 for r in REJECT_REASONS}
         self.stats.update(
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0}
@@ -232,7 +239,7 @@ class Tracker:
             vol = 2.0 * np.pi * (np.pi if s.measures_elevation else 1.0) * (s.max_range_m if s.type == "radar" else 1.0)
         return max(float(s.clutter_per_scan) / vol, float(self.config.clutter_density_floor) / vol)
 
-    def _empty_columns(self) -> Dict[str, np.ndarray]:
+    def _empty_columns(self) -> dict[str, np.ndarray]:
         cols = self._est.init(np.zeros((0, 6)), np.zeros((0, 6, 6)))
         cols.update(
             id=np.zeros(0, np.int64), t=np.zeros(0), status=np.zeros(0, np.int8), llr=np.zeros(0),
@@ -248,7 +255,7 @@ class Tracker:
         """Live (tentative + confirmed) tracks held."""
         return len(self._cols["id"])
 
-    def process(self, detections: Iterable[Detection]) -> List[TrackState]:
+    def process(self, detections: Iterable[Detection]) -> list[TrackState]:
         """Process one batch of detections (any order); returns snapshots of confirmed
         tracks updated by it (and a ``deleted`` record for each confirmed track deleted)."""
         accepted = self._validate(list(detections))
@@ -269,7 +276,7 @@ class Tracker:
         self._prune_buffers()
         return emit
 
-    def tracks(self, status: str = "confirmed", t_s: float | None = None) -> List[TrackState]:
+    def tracks(self, status: str = "confirmed", t_s: float | None = None) -> list[TrackState]:
         """Current snapshots of tracks with ``status`` ("tentative", "confirmed" or "all"),
         at their last update time or, if ``t_s`` is given, predicted to ``t_s`` (s)."""
         c = self._cols
@@ -286,7 +293,7 @@ class Tracker:
             cols["t"] = np.full(len(sel), float(t_s))
         return self._snapshots(cols, np.arange(len(sel)), None)
 
-    def flush(self) -> List[TrackState]:
+    def flush(self) -> list[TrackState]:
         """End of stream: frees the rollback buffers and returns the confirmed tracks' last snapshots."""
         self._scans.clear()
         self._checkpoints.clear()
@@ -294,7 +301,7 @@ class Tracker:
         self._seen_order.clear()
         return self.tracks("confirmed")
 
-    def timing_summary(self) -> Dict[str, float]:
+    def timing_summary(self) -> dict[str, float]:
         """Per-scan processing time (ms) over the recent ``timing_window`` scans."""
         if not self._timings:
             return {"scans": 0}
@@ -306,7 +313,7 @@ class Tracker:
     def _reject(self, reason: str):
         self.stats[reason] += 1
 
-    def _validate(self, dets: List[Detection]) -> List[Detection]:
+    def _validate(self, dets: list[Detection]) -> list[Detection]:
         self.stats["detections"] += len(dets)
         if math.isfinite(self._now):
             ref = self._now
@@ -339,7 +346,7 @@ class Tracker:
         self.stats["accepted"] += len(out)
         return out
 
-    def _check(self, d) -> Optional[str]:
+    def _check(self, d) -> str | None:
         if not isinstance(d, Detection):
             return "invalid"
         for f in _NUMERIC:
@@ -367,9 +374,8 @@ class Tracker:
         for f in _REQUIRED.get(s.type, ()):
             if getattr(d, f) is None:
                 return "missing_field"
-        if s.type == "adsb" and d.position is None:
-            if d.lat is None or d.lon is None or d.alt_m is None or self.site.origin is None:
-                return "missing_field"
+        if s.type == "adsb" and d.position is None:  # the formats reader fills it from lat/lon
+            return "missing_field"
         if s.type in ("rf", "acoustic", "radar") and s.measures_elevation and d.el_deg is None:
             return "missing_field"
         if d.az_deg is not None and not (-360.0 <= d.az_deg <= 720.0):
@@ -388,10 +394,10 @@ class Tracker:
                 return "invalid"
         return None
 
-    def _group(self, dets: List[Detection]) -> List[_Scan]:
+    def _group(self, dets: list[Detection]) -> list[_Scan]:
         tol = float(self.config.scan_tolerance_s)
         dets = sorted(dets, key=lambda d: (d.sensor, float(d.t)))
-        scans: List[_Scan] = []
+        scans: list[_Scan] = []
         for d in dets:
             last = scans[-1] if scans else None
             if last is not None and last.sensor == d.sensor and float(d.t) - last.t <= tol:
@@ -399,7 +405,7 @@ class Tracker:
             else:
                 scans.append(_Scan(float(d.t), d.sensor, [d]))
         # Merge with already-buffered scans of the same sensor and time.
-        merged: List[_Scan] = []
+        merged: list[_Scan] = []
         for s in scans:
             old = self._find_scan(s)
             if old is not None:
@@ -413,7 +419,7 @@ class Tracker:
         merged.sort(key=lambda s: s.key)
         return merged
 
-    def _find_scan(self, s: _Scan) -> Optional[_Scan]:
+    def _find_scan(self, s: _Scan) -> _Scan | None:
         tol = float(self.config.scan_tolerance_s)
         i = bisect.bisect_left([x.key for x in self._scans], (s.t - tol, ""))
         while i < len(self._scans) and self._scans[i].t <= s.t + tol:
@@ -442,7 +448,7 @@ class Tracker:
         else:
             self.initiator = copy.deepcopy(init_state)
 
-    def _replay_from(self, first_key, scans: List[_Scan]):
+    def _replay_from(self, first_key, scans: list[_Scan]):
         for s in scans:
             self._insert_scan(s)
         # Last checkpoint taken before a scan with key <= first_key.
@@ -505,7 +511,7 @@ class Tracker:
         cfg, rules = self.config, self.rules
         t = scan.t
         self._scan_t = t
-        self._used_ids: Dict[int, list] = {}
+        self._used_ids: dict[int, list] = {}
         sensor = self._sensors[scan.sensor]
         emit = scan.new and self._emit is not None
         self._delete_stale(t, emit)
@@ -523,7 +529,7 @@ class Tracker:
         if N:
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
-            x6, P6 = self._est.mean_cov(pred)
+            x6, _ = self._est.mean_cov(pred)
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
@@ -723,7 +729,7 @@ class Tracker:
         if emit and len(k) and self._emit is not None:
             snaps = self._snapshots(c, k, None, status="deleted")
             self._emit.extend(snaps)
-        self.stats["tracks_deleted"] += int(len(k))
+        self.stats["tracks_deleted"] += len(k)
         keep = ~mask
         self._cols = {name: v[keep] for name, v in c.items()}
 
@@ -736,7 +742,7 @@ class Tracker:
         bh = np.array([rules.birth_hits(len(b.detections)) for b in born], np.int64)
         groups = np.array([b.group for b in born], np.int64)
         # Groups get ids unique within this tracker.
-        gmap: Dict[int, int] = {}
+        gmap: dict[int, int] = {}
         gid = np.full(k, -1, np.int64)
         for i, g in enumerate(groups.tolist()):
             if g >= 0:
@@ -767,7 +773,7 @@ class Tracker:
             bits |= 1 << (self._sensor_index[d.sensor] % 64)
         return bits
 
-    def _snapshots(self, cols, idx, used: Optional[dict], status: str | None = None) -> List[TrackState]:
+    def _snapshots(self, cols, idx, used: dict | None, status: str | None = None) -> list[TrackState]:
         sub = {k: cols[k][idx] for k in self._est.columns()}
         x6, P6 = self._est.mean_cov(sub)
         out = []
@@ -797,7 +803,7 @@ def _hashable(x):
     return x
 
 
-def track_file(site: Site, detections: Iterable[Detection], config: Any = None, **overrides) -> List[TrackState]:
+def track_file(site: Site, detections: Iterable[Detection], config: Any = None, **overrides) -> list[TrackState]:
     """Track a whole recording: detections sorted by time, processed scan by scan.
 
     Returns every snapshot the streaming tracker emits (confirmed tracks at
@@ -805,8 +811,8 @@ def track_file(site: Site, detections: Iterable[Detection], config: Any = None, 
     """
     tracker = Tracker(site, config, **overrides)
     dets = sorted((d for d in detections), key=lambda d: (float(d.t) if _is_num(d) else 0.0, str(d.sensor)))
-    out: List[TrackState] = []
-    batch: List[Detection] = []
+    out: list[TrackState] = []
+    batch: list[Detection] = []
     last_t = None
     for d in dets:
         t = float(d.t) if _is_num(d) else None

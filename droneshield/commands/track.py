@@ -17,6 +17,7 @@ the per-scan timing. Exit code 1 if any input line was bad, else 0.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -63,10 +64,10 @@ def run(args: argparse.Namespace) -> int:
     site = formats.read_site(args.site)  # FormatError (ValueError) -> one clear line, exit 1
     tracker = Tracker(site, args.config)
     stats = {"bad_lines": 0, "written": 0}
-    src = sys.stdin if args.detections == "-" else open(args.detections, encoding="utf-8")
-    dst = sys.stdout if args.out == "-" else open(args.out, "w", encoding="utf-8")
     source = "<stdin>" if args.detections == "-" else args.detections
-    try:
+    with contextlib.ExitStack() as stack:
+        src = sys.stdin if args.detections == "-" else stack.enter_context(open(args.detections, encoding="utf-8"))
+        dst = sys.stdout if args.out == "-" else stack.enter_context(open(args.out, "w", encoding="utf-8"))
         items = formats.iter_detections(src, source=source, site=site)
         for batch in _batches(items, stats):
             for snap in tracker.process(batch):
@@ -74,11 +75,6 @@ def run(args: argparse.Namespace) -> int:
                 stats["written"] += 1
         tracker.flush()
         dst.flush()
-    finally:
-        if src is not sys.stdin:
-            src.close()
-        if dst is not sys.stdout:
-            dst.close()
     if not args.quiet:
         rejected = {k: v for k, v in tracker.stats.items() if k in REJECT_REASONS and v}
         summary = {
