@@ -126,7 +126,7 @@ def _delivery(rng, duration, ctx):
 
 def _photography(rng, duration, ctx):
     lim = LIMITS["AERIAL_PHOTOGRAPHY"]
-    alt = rng.uniform(40.0, 150.0)
+    alt = rng.uniform(40.0, 150.0) if ctx.start is None else float(np.clip(ctx.start[2], 35.0, 190.0))
     subject = np.asarray(ctx.start, float)[:2] if ctx.start is not None else \
         (_unit(rng.uniform(0, 2 * np.pi)) * rng.uniform(0, 0.6 * ctx.area_radius_m))[:2]
     f_hover = rng.uniform(0.40, 0.50)
@@ -194,7 +194,7 @@ def _surveillance(rng, duration, ctx):
     offset = rng.uniform(150.0, 400.0)
     side = _unit(bearing + np.pi / 2)[:2]
     v_lo, v_hi = 5.5, 11.0
-    legs = rng.uniform(45.0, 90.0, size=60)
+    legs = rng.uniform(45.0, 90.0, size=int(np.ceil(1.3 * duration * v_hi / 45.0)) + 2)
     p0 = np.r_[asset[:2] + side * offset - _unit(bearing)[:2] * 0.5 * v_hi * duration * 0.6, alt]
     segs = _zigzag(rng, p0, bearing, rng.uniform(0.56, 0.63), legs, (v_lo, v_hi), lambda i, z: alt,
                    pause_every=2, f_pause=rng.uniform(0.15, 0.25))
@@ -206,8 +206,8 @@ def _reconnaissance(rng, duration, ctx):
     lim = LIMITS["AREA_RECONNAISSANCE"]
     _, asset = _asset(ctx, rng)
     bearing = rng.uniform(0, 2 * np.pi)
-    legs = rng.uniform(40.0, 100.0, size=100)
     v_rng = (10.0, 17.0)
+    legs = rng.uniform(40.0, 100.0, size=int(np.ceil(1.3 * duration * v_rng[1] / 40.0)) + 2)
     base = rng.uniform(110.0, 240.0)
 
     def alt_fn(i, z):

@@ -155,7 +155,9 @@ class Plan:
     """Initial state (ENU m, m/s), limits and guidance of one object.
 
     ``start_s``/``end_s`` bound the time the object exists; ``end_on_complete``
-    removes it when its last segment completes (an attack drone's impact).
+    removes it when its last segment completes (an attack drone's impact). A
+    swarm member keeps its formation ``slot`` until ``slot_release_s`` and then
+    flies its own ``segments`` (a striker's terminal run).
     """
 
     start_position: Tuple[float, float, float]
@@ -163,6 +165,7 @@ class Plan:
     limits: Limits
     segments: Tuple[Segment, ...] = ()
     slot: Optional[FormationSlot] = None
+    slot_release_s: float = float("inf")
     start_s: float = 0.0
     end_s: float = float("inf")
     end_on_complete: bool = False
@@ -266,7 +269,8 @@ def integrate(plans: Sequence[Plan], duration_s: float, dt_s: float, gust_sigma_
     end_on_complete = np.array([p.end_on_complete for p in plans])
     gscale = np.array([p.gust_scale for p in plans])[:, None] * np.array([1.0, 1.0, 0.3])
 
-    slotted = np.array([p.slot is not None for p in plans])
+    has_slot = np.array([p.slot is not None for p in plans])
+    release = np.array([p.slot_release_s for p in plans])
     leader = np.array([p.slot.leader if p.slot is not None else -1 for p in plans])
     slot_offsets = np.zeros((n, k_steps, 3))
     for i, p in enumerate(plans):
@@ -296,6 +300,7 @@ def integrate(plans: Sequence[Plan], duration_s: float, dt_s: float, gust_sigma_
             break
 
         # ---- guidance: desired velocity per object --------------------------
+        slotted = has_slot & (t < release)
         s = np.minimum(seg, np.maximum(nseg - 1, 0))
         m = np.where(finished | (nseg == 0), _MODE_HOLD, mode[rows, s])
         tgt = point[rows, s]
