@@ -196,6 +196,8 @@ def test_r_is_diagonal_with_per_row_sigmas_in_radians_and_metres():
         [[np.radians(1) ** 2, np.radians(0.5) ** 2, 16.0], [np.radians(2) ** 2, np.radians(0.5) ** 2, 16.0]],
     )
     assert R[0, 0, 1] == 0.0
+    # Row selection keeps each row's own noise.
+    assert model.take([1]).R()[0, 0, 0] == pytest.approx(np.radians(2.0) ** 2)
     with pytest.raises(ValueError, match="sigma_az_deg must be > 0"):
         AzimuthModel([0, 0, 0], 0.0)
     with pytest.raises(ValueError, match="disagree in length"):

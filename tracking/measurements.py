@@ -148,6 +148,7 @@ class _RowModel:
     def take(self, index) -> "_RowModel":
         """A model for the selected rows (integer or boolean index)."""
         out = copy.copy(self)
+        out.__dict__.pop("_R_cache", None)
         n = self.n_rows
         for a in self._row_arrays:
             arr = getattr(self, a)
@@ -166,10 +167,16 @@ class _RowModel:
     def R(self):
         """Measurement noise covariance (n, dim, dim), diagonal (radians^2, m^2, px^2).
 
-        Each model's ``_sigmas()`` gives the (n, dim) standard deviations.
+        Each model's ``_sigmas()`` gives the (n, dim) standard deviations. The
+        array is computed once per model and returned read-only.
         """
-        s = self._sigmas()
-        return s[:, :, None] * np.eye(self.dim)[None] * s[:, None, :]
+        R = self.__dict__.get("_R_cache")
+        if R is None:
+            s = self._sigmas()
+            R = s[:, :, None] * np.eye(self.dim)[None] * s[:, None, :]
+            R.setflags(write=False)
+            self._R_cache = R
+        return R
 
 
 def _spherical(d: np.ndarray, components: Tuple[str, ...]):
