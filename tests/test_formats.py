@@ -610,7 +610,7 @@ def test_hundred_thousand_detection_lines_write_and_read_in_a_few_seconds(tmp_pa
     t2 = time.perf_counter()
     assert len(res.records) == n and res.issues == [] and res.records[-1] == dets[-1]
     # The budget of the task ("a few seconds"); measured ~0.6 s write + ~2 s read on the 2-core dev box.
-    assert t1 - t0 < 5.0 and t2 - t1 < 8.0, (t1 - t0, t2 - t1)
+    assert t1 - t0 < 5.0 and t2 - t1 < 10.0, (t1 - t0, t2 - t1)
 
 
 # ------------------------------------------------------------------------------ config

@@ -372,6 +372,9 @@ class Checker:
             return default
         if v is None and nullable:
             return None
+        return self.string_value(key, v, choices, pattern, nullable)
+
+    def string_value(self, key, v, choices=None, pattern=None, nullable=False):
         if type(v) is not str or not v:
             what = "one of " + ", ".join(choices) if choices else "a non-empty string"
             self.add(key, f"expected {what}{' or null' if nullable else ''}, got {got(v)}", v)

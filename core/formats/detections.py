@@ -17,7 +17,6 @@ from .common import (
     Checker,
     FormatIssue,
     ReadResult,
-    extra_fields,
     iter_records,
     put_extra,
     read_records,
@@ -47,36 +46,73 @@ _MEASUREMENT = frozenset().union(*_TYPE_FIELDS.values())
 _REQUIRED = {"rf": ("az_deg",), "acoustic": ("az_deg",), "radar": ("az_deg", "el_deg", "range_m"), "camera": ("bbox",)}
 
 
+def _number(lo=None, hi=None, lo_open=False, hi_open=False):
+    return lambda c, k, v: c.number_value(k, v, lo, hi, lo_open, hi_open)
+
+
+def _string(pattern=None):
+    return lambda c, k, v: c.string_value(k, v, pattern=pattern)
+
+
+def _bbox(c: Checker, k: str, v):
+    bbox = c.vector_value(k, v, 4)
+    if bbox is None:
+        return None
+    if bbox[0] > bbox[2]:
+        c.add(k, f"expected u_min <= u_max, got u_min={bbox[0]:g} > u_max={bbox[2]:g}", v)
+        return None
+    if bbox[1] > bbox[3]:
+        c.add(k, f"expected v_min <= v_max, got v_min={bbox[1]:g} > v_max={bbox[3]:g}", v)
+        return None
+    return bbox
+
+
+_POSITIVE = _number(lo=0.0, lo_open=True)
+# JSON field -> (Detection attribute, check(checker, field, value) -> value or None after an issue).
+# Only the fields present on a line are visited: the hot path of every reader of detections.
+_SPECS = {
+    "t": ("t", _number()),
+    "sensor": ("sensor", _string()),
+    "id": ("id", lambda c, k, v: c.ident_value(k, v)),
+    "confidence": ("confidence", _number(0.0, 1.0)),
+    "az_deg": ("az_deg", _number(0.0, 360.0, hi_open=True)),
+    "el_deg": ("el_deg", _number(-90.0, 90.0)),
+    "range_m": ("range_m", _POSITIVE),
+    "bbox": ("bbox", _bbox),
+    "position": ("position", lambda c, k, v: c.vector_value(k, v, 3)),
+    "lat": ("lat", _number(-90.0, 90.0)),
+    "lon": ("lon", _number(-180.0, 180.0)),
+    "alt_m": ("alt_m", _number()),
+    "icao24": ("icao24", _string(ICAO24)),
+    "callsign": ("callsign", _string()),
+    "class": ("cls", _string()),
+    "sigma_az_deg": ("sigma_az_deg", _POSITIVE),
+    "sigma_el_deg": ("sigma_el_deg", _POSITIVE),
+    "sigma_range_m": ("sigma_range_m", _POSITIVE),
+    "sigma_px": ("sigma_px", _POSITIVE),
+    "sigma_pos_m": ("sigma_pos_m", _POSITIVE),
+}
+assert set(_SPECS) == KNOWN
+
+
 def _check(obj: dict, source: str, line: int, default_id, sensors: dict | None, origin_known: bool):
     """Validate one parsed line; returns ``(Detection or None, issues)``."""
     c = Checker(source, line)
-    t = c.number(obj, "t", required=True)
-    sensor = c.string(obj, "sensor", required=True)
-    det_id = c.ident(obj, "id", default=default_id)
-    confidence = c.number(obj, "confidence", lo=0.0, hi=1.0, default=1.0)
-    az = c.number(obj, "az_deg", lo=0.0, hi=360.0, hi_open=True)
-    el = c.number(obj, "el_deg", lo=-90.0, hi=90.0)
-    rng = c.number(obj, "range_m", lo=0.0, lo_open=True)
-    bbox = c.vector(obj, "bbox", 4)
-    if bbox is not None:
-        if bbox[0] > bbox[2]:
-            c.add("bbox", f"expected u_min <= u_max, got u_min={bbox[0]:g} > u_max={bbox[2]:g}", list(bbox))
-            bbox = None
-        elif bbox[1] > bbox[3]:
-            c.add("bbox", f"expected v_min <= v_max, got v_min={bbox[1]:g} > v_max={bbox[3]:g}", list(bbox))
-            bbox = None
-    position = c.vector(obj, "position", 3)
-    lat = c.number(obj, "lat", lo=-90.0, hi=90.0)
-    lon = c.number(obj, "lon", lo=-180.0, hi=180.0)
-    alt = c.number(obj, "alt_m")
-    icao24 = c.string(obj, "icao24", pattern=ICAO24)
-    callsign = c.string(obj, "callsign")
-    cls = c.string(obj, "class")
-    s_az = c.number(obj, "sigma_az_deg", lo=0.0, lo_open=True)
-    s_el = c.number(obj, "sigma_el_deg", lo=0.0, lo_open=True)
-    s_rng = c.number(obj, "sigma_range_m", lo=0.0, lo_open=True)
-    s_px = c.number(obj, "sigma_px", lo=0.0, lo_open=True)
-    s_pos = c.number(obj, "sigma_pos_m", lo=0.0, lo_open=True)
+    kw = {}
+    extra = {}
+    for k, v in obj.items():
+        spec = _SPECS.get(k)
+        if spec is None:
+            extra[k] = v
+            continue
+        value = spec[1](c, k, v)
+        if value is not None:
+            kw[spec[0]] = value
+    if "t" not in obj:
+        c.missing("t")
+    if "sensor" not in obj:
+        c.missing("sensor")
+    sensor = kw.get("sensor")
 
     # Structure that holds without knowing the sensor's type.
     geo = [k for k in ("lat", "lon", "alt_m") if k in obj]
@@ -115,13 +151,9 @@ def _check(obj: dict, source: str, line: int, default_id, sensors: dict | None, 
 
     if c.issues:
         return None, c.issues
-    det = Detection(
-        t=t, sensor=sensor, id=det_id, confidence=confidence, az_deg=az, el_deg=el, range_m=rng, bbox=bbox,
-        position=position, lat=lat, lon=lon, alt_m=alt, icao24=icao24, callsign=callsign, cls=cls,
-        sigma_az_deg=s_az, sigma_el_deg=s_el, sigma_range_m=s_rng, sigma_px=s_px, sigma_pos_m=s_pos,
-        extra=extra_fields(obj, KNOWN),
-    )
-    return det, c.issues
+    if "id" not in kw:
+        kw["id"] = default_id
+    return Detection(extra=extra, **kw), c.issues
 
 
 def _site_parts(site: Site | None):
