@@ -224,11 +224,12 @@ class EKF:
 
 def _circular_weighted_mean(Z: np.ndarray, w: np.ndarray, angle_mask: np.ndarray) -> np.ndarray:
     """Weighted mean over sigma points (axis 0) of Z (k, n, dim); angles by circular mean."""
-    mean = np.einsum("k,knm->nm", w, Z)
+    k = Z.shape[0]
+    mean = (w @ Z.reshape(k, -1)).reshape(Z.shape[1:])
     if np.any(angle_mask):
         A = Z[..., angle_mask]
-        s = np.einsum("k,knm->nm", w, np.sin(A))
-        c = np.einsum("k,knm->nm", w, np.cos(A))
+        s = (w @ np.sin(A).reshape(k, -1)).reshape(A.shape[1:])
+        c = (w @ np.cos(A).reshape(k, -1)).reshape(A.shape[1:])
         mean[..., angle_mask] = np.arctan2(s, c)
     return mean
 
@@ -299,8 +300,10 @@ class UKF:
         dZ = meas.residual(Z, zhat[None])
         dX = X - x[None]
         R = _broadcast_R(meas, n)
-        S = _sym(np.einsum("k,kni,knj->nij", wc, dZ, dZ) + R)
-        Pxz = np.einsum("k,kni,knj->nij", wc, dX, dZ)
+        dZn = np.moveaxis(dZ, 0, 1)  # (n, k, dim)
+        dXw = np.moveaxis(dX * wc[:, None, None], 0, 1)  # (n, k, d), weighted
+        S = _sym(np.swapaxes(dZn * wc[None, :, None], 1, 2) @ dZn + R)
+        Pxz = np.swapaxes(dXw, 1, 2) @ dZn
         y = meas.residual(np.asarray(z, dtype=float), zhat)
         return y, S, Pxz
 
