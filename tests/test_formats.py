@@ -428,6 +428,17 @@ def test_site_nan_is_reported_with_path_and_line_and_all_issues_are_listed_toget
     assert "sensors[3].sigma_px: expected a finite number, got NaN" in str(e.value)
 
 
+def test_site_line_numbers_survive_strings_full_of_json_punctuation():
+    doc = json.loads(site_text())
+    doc["sensors"][0]["note"] = 'a "quoted" }], {[ string\nwith an escaped newline'
+    doc["sensors"][1]["tags"] = [{"k": "]"}, [], {}, None, True, -1.5e-3]
+    doc["sensors"][2]["sigma_az_deg"] = -3
+    text = json.dumps(doc, indent=1)
+    (issue,) = site_issues(text)
+    line = next(k for k, s in enumerate(text.splitlines(), 1) if '"sigma_az_deg": -3' in s)
+    assert (issue.field, issue.line) == ("sensors[2].sigma_az_deg", line)
+
+
 def test_malformed_site_json_reports_its_line():
     text = site_text().splitlines()
     text[6] = text[6] + " oops"
