@@ -133,6 +133,8 @@ def _check(obj: dict, source: str, line: int, default_id, sensors: dict | None, 
         if s is None:
             known = ", ".join(sorted(sensors)[:12]) + (", ..." if len(sensors) > 12 else "")
             c.add("sensor", f"unknown sensor id {sensor!r} (the site has: {known or 'no sensors'})", sensor)
+        elif s.type not in _TYPE_FIELDS:
+            c.add("sensor", f"sensor {sensor!r} has type {s.type!r} in the site, not one of {', '.join(_TYPE_FIELDS)}", sensor)
         else:
             fits = _TYPE_FIELDS[s.type]
             for k, v in obj.items():
