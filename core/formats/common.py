@@ -60,7 +60,7 @@ class FormatIssue:
     line: int
     field: str
     message: str
-    value: Any = None
+    value: Any = field(default=None, compare=False)  # may be a list: kept out of eq/hash
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}: {self.field}: {self.message}"
