@@ -11,7 +11,7 @@ from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, MerweScaledSigma
 from scipy.stats import binom, chi2
 
 from droneshield.tracking.filters import EKF, UKF, cholesky_with_jitter, filter_from_config
-from droneshield.tracking.measurements import AzElModel, AzElRangeModel, PositionModel
+from droneshield.tracking.measurements import AcousticAzElModel, AzElModel, AzElRangeModel, PositionModel
 from droneshield.tracking.motion import ConstantAcceleration, ConstantVelocity
 
 
@@ -201,3 +201,56 @@ def test_one_vectorised_ekf_predict_and_update_of_1000_tracks_is_under_5_ms():
         times.append(time.perf_counter() - t0)
     # Best of several runs: the machine is shared, the best one measures the code.
     assert min(times) < 5e-3, f"best {min(times) * 1e3:.2f} ms"
+
+
+def test_acoustic_delay_model_tracks_a_fast_drone_that_the_no_delay_model_loses():
+    # Two acoustic arrays hear a 36 m/s drone ~1 km away: sound is ~1.5-3 s old,
+    # so the DOA points ~50-100 m behind the drone. The delay model must stay
+    # consistent; treating the lag as noise must not.
+    c, n_runs, n_steps, dt = 343.0, 100, 30, 1.0
+    sensors = [np.array([0.0, 0.0, 1.5]), np.array([600.0, -100.0, 1.5])]
+    x0 = np.array([-400.0, 700.0, 60.0, 35.0, -10.0, 0.5])
+
+    def truth_pos(t):
+        return x0[:3] + x0[3:] * t
+
+    def heard_angles(t, s):
+        """DOA of the sound emitted at t - tau, tau by fixed-point iteration on the true path."""
+        tau = 0.0
+        for _ in range(60):
+            tau = np.linalg.norm(truth_pos(t - tau) - s) / c
+        d = truth_pos(t - tau) - s
+        return np.array([np.arctan2(d[0], d[1]) % (2 * np.pi), np.arctan2(d[2], np.hypot(d[0], d[1]))])
+
+    def run(make_model):
+        rng = np.random.default_rng(3)
+        P0 = np.diag([30.0, 30.0, 15.0, 3.0, 3.0, 1.0]) ** 2
+        x = x0 + rng.normal(size=(n_runs, 6)) @ np.linalg.cholesky(P0).T
+        P = np.broadcast_to(P0, (n_runs, 6, 6)).copy()
+        ekf, cv = EKF(), ConstantVelocity(0.05)
+        nees, nis = [], []
+        for k in range(1, n_steps + 1):
+            t = k * dt
+            x, P = ekf.predict(cv, x, P, np.full(n_runs, dt))
+            nis_k = 0.0
+            for s in sensors:
+                z = heard_angles(t, s) + rng.normal(size=(n_runs, 2)) * np.radians(1.0)
+                r = ekf.update(make_model(s), x, P, z)
+                x, P, nis_k = r.x, r.P, nis_k + r.nis
+            e = np.concatenate([truth_pos(t), x0[3:]]) - x
+            nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]))
+            nis.append(nis_k)
+        rmse = np.sqrt(np.mean(np.sum((x[:, :3] - truth_pos(n_steps * dt)) ** 2, 1)))
+        return np.mean(nees), np.mean(nis), rmse
+
+    nees_d, nis_d, rmse_d = run(lambda s: AcousticAzElModel(s, 1.0, 1.0, c))
+    nees_p, _, rmse_p = run(lambda s: AzElModel(s, 1.0, 1.0))
+    dof_total = n_runs * n_steps
+    hi_nees = chi2.ppf(0.975, 6 * dof_total) / dof_total
+    lo_nis, hi_nis = chi2_mean_interval(4, dof_total)
+    # The truth flies straight (no process noise) while the filter allows q = 0.05,
+    # so the delay model's NEES may sit below 6 but never above its upper bound.
+    assert nees_d < hi_nees, nees_d
+    assert lo_nis < nis_d < hi_nis, nis_d
+    assert nees_p > 10 * hi_nees, nees_p  # the lag is a bias, not noise
+    assert rmse_d < 0.25 * rmse_p, (rmse_d, rmse_p)

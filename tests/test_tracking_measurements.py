@@ -272,3 +272,27 @@ def test_bbox_size_evidence_only_for_classes_of_known_size():
     np.testing.assert_allclose(model.size_m, [0.35, 1.2])
     # Weak evidence: sigma at least 30 % of the measured size.
     assert np.all(np.sqrt(model.R()[:, 0, 0]) >= 0.3 * z[:, 0])
+
+
+def test_bbox_size_evidence_shrinks_the_range_uncertainty_of_a_single_camera_track():
+    from droneshield.tracking.filters import EKF
+
+    # A quadcopter 60 m out spans ~6 px: the size says the range to ~25 m.
+    r_true = 60.0
+    u = CAM.back_project(np.array([[500.0, 300.0]]))[0]
+    x_true = np.concatenate([np.asarray(CAM.position) + u * r_true, [5.0, 0.0, 0.0]])[None]
+    # Prior: right direction, 40 % range error, 100 m (1 sigma) in every direction.
+    x = x_true.copy()
+    x[0, :3] = np.asarray(CAM.position) + u * r_true * 1.4
+    P = np.diag([100.0**2] * 3 + [5.0**2] * 3)[None]
+    ekf = EKF()
+    centre = CameraPixelModel(CAM, 1.0)
+    r = ekf.update(centre, x, P, centre.h(x_true))
+    var_los_before = u @ r.P[0, :3, :3] @ u
+    size = BBoxSizeModel(CAM, 0.35, BBoxSizeModel(CAM, 0.35, 1.0, 1.0).h(x_true)[0], 1.0)
+    r2 = ekf.update(size, r.x, r.P, size.h(x_true))
+    var_los_after = u @ r2.P[0, :3, :3] @ u
+    range_before = np.linalg.norm(r.x[0, :3] - np.asarray(CAM.position))
+    range_after = np.linalg.norm(r2.x[0, :3] - np.asarray(CAM.position))
+    assert var_los_after < 0.5 * var_los_before
+    assert abs(range_after - r_true) < abs(range_before - r_true)
