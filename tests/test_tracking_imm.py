@@ -159,3 +159,37 @@ def test_mode_probabilities_stay_valid_after_a_wild_measurement():
     st2, ll = imm.update(PositionModel(1.0), st, np.array([[1e7, -1e7, 1e7], [0.1, 0.0, 0.0]]))
     assert np.all(np.isfinite(st2.mu)) and np.allclose(st2.mu.sum(1), 1.0)
     assert np.all(np.isfinite(ll)) and ll[0] < ll[1]
+
+
+class MinimalRadar:
+    """A measurement model with only the protocol's members (no take / n_rows)."""
+
+    def __init__(self, inner):
+        self.inner, self.dim, self.angle_mask = inner, inner.dim, inner.angle_mask
+
+    def h(self, x):
+        return self.inner.h(x)
+
+    def jacobian(self, x):
+        return self.inner.jacobian(x)
+
+    def residual(self, z, zhat):
+        return self.inner.residual(z, zhat)
+
+    def R(self):
+        return self.inner.R()
+
+
+def test_a_model_with_only_the_protocol_gives_the_same_update_as_a_full_one():
+    rng = np.random.default_rng(6)
+    n = 6
+    imm = IMM(default_mode_set())
+    x = np.concatenate([rng.normal(0, 500, (n, 3)), rng.normal(0, 10, (n, 3))], -1)
+    st = imm.predict(imm.init(x, random_spd(rng, n, 6)), 0.5)
+    radar = AzElRangeModel(rng.normal(0, 20, (n, 3)), 0.4, 0.4, 3.0)
+    z = radar.h(x)
+    full = imm.update_result(radar, st, z)
+    minimal = imm.update_result(MinimalRadar(radar), st, z)
+    for a, b in ((full.x, minimal.x), (full.P, minimal.P), (full.state.mu, minimal.state.mu)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(full.log_likelihood, minimal.log_likelihood, rtol=1e-12)

@@ -201,6 +201,38 @@ class IMM:
         return self.filter.innovation(meas, x, P, z)
 
     # -- measurement update ----------------------------------------------------
+    def _mode_updates(self, meas, st: ImmState, z):
+        """Mode-matched updates of every (track, mode) pair of ``st``.
+
+        All k*M pairs go through one filter call (the measurement rows repeated
+        per mode) when the model supports ``take``; otherwise one call per mode.
+        Returns x (k, M, d), P (k, M, d, d), log-likelihoods (k, M), innovations
+        (k, M, dim), S (k, M, dim, dim) and the largest jitter per track (k,).
+        """
+        k, M, d = st.x.shape
+        n_rows = getattr(meas, "n_rows", None)
+        if n_rows is not None and (n_rows == 1 or hasattr(meas, "take")):
+            rows = meas if n_rows == 1 else meas.take(np.repeat(np.arange(k), M))
+            r = self.filter.update(rows, st.x.reshape(k * M, d), st.P.reshape(k * M, d, d), np.repeat(z, M, axis=0))
+            dim = r.innovation.shape[-1]
+            return (
+                r.x.reshape(k, M, d),
+                r.P.reshape(k, M, d, d),
+                r.log_likelihood.reshape(k, M),
+                r.innovation.reshape(k, M, dim),
+                r.S.reshape(k, M, dim, dim),
+                r.jitter.reshape(k, M).max(axis=1),
+            )
+        results = [self.filter.update(meas, st.x[:, j], st.P[:, j], z) for j in range(M)]
+        return (
+            np.stack([r.x for r in results], 1),
+            np.stack([r.P for r in results], 1),
+            np.stack([r.log_likelihood for r in results], 1),
+            np.stack([r.innovation for r in results], 1),
+            np.stack([r.S for r in results], 1),
+            np.max(np.stack([r.jitter for r in results], 1), axis=1),
+        )
+
     def update_result(self, meas, state: ImmState, z, index=None) -> ImmUpdateResult:
         """Mode-matched updates, mode probabilities and the combined estimate for tracks ``index``.
 
@@ -211,17 +243,8 @@ class IMM:
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
         st = state.take(idx)
-        k, M = st.n, st.n_modes
         z = np.asarray(z, dtype=float)
-        xs, Ps = np.empty_like(st.x), np.empty_like(st.P)
-        ll = np.empty((k, M))
-        ys, Ss, jit = [], [], np.zeros(k)
-        for j in range(M):
-            r = self.filter.update(meas, st.x[:, j], st.P[:, j], z)
-            xs[:, j], Ps[:, j], ll[:, j] = r.x, r.P, r.log_likelihood
-            ys.append(r.innovation)
-            Ss.append(r.S)
-            jit = np.maximum(jit, r.jitter)
+        xs, Ps, ll, Y, SS, jit = self._mode_updates(meas, st, z)
         c = st.mu
         log_joint = np.log(np.maximum(c, _MU_FLOOR)) + np.where(np.isfinite(ll), ll, -np.inf)
         total = _logsumexp(log_joint, axis=1)
@@ -231,8 +254,7 @@ class IMM:
         post = ImmState(xs, Ps, mu)
         x, P = self.combine(post)
         # Innovation of the mixture under the predicted mode probabilities.
-        Y = np.stack(ys, 1)  # (k, M, dim)
-        y, S = combine_modes(Y, np.stack(Ss, 1), c)
+        y, S = combine_modes(Y, SS, c)
         L, _ = cholesky_with_jitter(S)
         _, nis = gaussian_log_likelihood(y, L, lower_inverse(L))
         return ImmUpdateResult(state.with_rows(idx, post), idx, x, P, y, S, total, nis, ll, jit)
