@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Environment", "TIMES_OF_DAY", "WEATHERS", "ACOUSTIC_NOISE"]
+__all__ = ["ACOUSTIC_NOISE", "TIMES_OF_DAY", "WEATHERS", "Environment"]
 
 TIMES_OF_DAY = ("day", "night")
 WEATHERS = ("clear", "rain", "fog")

@@ -31,14 +31,14 @@ the statistic, is what is drawn):
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
 from .kinematics import Limits, Plan, goto, hold, orbit
 
-__all__ = ["INTENT_CLASSES", "LIMITS", "PlanContext", "make_plan", "bird_plan", "aircraft_plan"]
+__all__ = ["INTENT_CLASSES", "LIMITS", "PlanContext", "aircraft_plan", "bird_plan", "make_plan"]
 
 INTENT_CLASSES = (
     "CIVILIAN_DELIVERY",
@@ -67,11 +67,11 @@ class PlanContext:
     """Where plans are laid out: asset ids and ENU positions (m), the radius (m)
     of the area objects start in, and an optional forced start point/target."""
 
-    asset_ids: Tuple[str, ...] = ("A1",)
-    asset_positions: Tuple[Tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),)
+    asset_ids: tuple[str, ...] = ("A1",)
+    asset_positions: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),)
     area_radius_m: float = 1500.0
-    start: Optional[Tuple[float, float, float]] = None
-    target_asset: Optional[str] = None
+    start: tuple[float, float, float] | None = None
+    target_asset: str | None = None
 
 
 def _unit(bearing_rad: float) -> np.ndarray:

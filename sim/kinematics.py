@@ -24,24 +24,24 @@ acceleration or turn-rate bound can be exceeded, with or without wind.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
 __all__ = [
+    "BEAUFORT_MEAN_WIND_MPS",
+    "HOVER_SPEED_MPS",
+    "FormationSlot",
     "Limits",
+    "Plan",
     "Segment",
+    "Trajectories",
+    "beaufort_gust_sigma_mps",
     "goto",
     "hold",
-    "orbit",
-    "Plan",
-    "FormationSlot",
-    "beaufort_gust_sigma_mps",
-    "BEAUFORT_MEAN_WIND_MPS",
     "integrate",
-    "Trajectories",
-    "HOVER_SPEED_MPS",
+    "orbit",
 ]
 
 # Mean wind speed (m/s) at the middle of each Beaufort band 0..5.
@@ -96,7 +96,7 @@ class Segment:
     """
 
     mode: str
-    point: Tuple[float, float, float]
+    point: tuple[float, float, float]
     speed_mps: float = 0.0
     duration_s: float = 0.0
     radius_m: float = 0.0
@@ -135,9 +135,9 @@ class FormationSlot:
     ``transition_s[k]`` seconds (a formation transition)."""
 
     leader: int
-    times_s: Tuple[float, ...]
-    offsets_m: Tuple[Tuple[float, float, float], ...]
-    transition_s: Tuple[float, ...]
+    times_s: tuple[float, ...]
+    offsets_m: tuple[tuple[float, float, float], ...]
+    transition_s: tuple[float, ...]
 
     def offset_at(self, t_s: np.ndarray) -> np.ndarray:
         """World offset (m) of the slot at times ``t_s`` (shape (k,) -> (k, 3))."""
@@ -160,11 +160,11 @@ class Plan:
     flies its own ``segments`` (a striker's terminal run).
     """
 
-    start_position: Tuple[float, float, float]
-    start_velocity: Tuple[float, float, float]
+    start_position: tuple[float, float, float]
+    start_velocity: tuple[float, float, float]
     limits: Limits
-    segments: Tuple[Segment, ...] = ()
-    slot: Optional[FormationSlot] = None
+    segments: tuple[Segment, ...] = ()
+    slot: FormationSlot | None = None
     slot_release_s: float = float("inf")
     start_s: float = 0.0
     end_s: float = float("inf")
@@ -250,7 +250,7 @@ def integrate(plans: Sequence[Plan], duration_s: float, dt_s: float, gust_sigma_
     iteration per time step.
     """
     n = len(plans)
-    k_steps = int(round(duration_s / dt_s)) + 1
+    k_steps = round(duration_s / dt_s) + 1
     t_grid = np.arange(k_steps) * dt_s
     pos_out = np.full((n, k_steps, 3), np.nan)
     vel_out = np.full((n, k_steps, 3), np.nan)

@@ -32,12 +32,12 @@ from __future__ import annotations
 import importlib.resources
 import io
 import os
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Iterator, List, Optional, Sequence, Tuple
+from typing import Any
 
 import numpy as np
 import yaml
-
 from droneshield.core.formats import FormatError, site_from_dict
 from droneshield.core.types import Detection, Site, TruthState
 
@@ -47,8 +47,16 @@ from .kinematics import Trajectories, beaufort_gust_sigma_mps, integrate
 from .sensors import ObjectInfo, simulate_sensor
 from .swarms import COLLECTIVE_INTENTS, FORMATIONS, SwarmSpec, make_swarm
 
-__all__ = ["ScenarioError", "ObjectSpec", "Scenario", "SimResult", "load_scenario", "named_scenarios",
-           "simulate", "scenario_from_dict"]
+__all__ = [
+    "ObjectSpec",
+    "Scenario",
+    "ScenarioError",
+    "SimResult",
+    "load_scenario",
+    "named_scenarios",
+    "scenario_from_dict",
+    "simulate",
+]
 
 KINDS = ("drone", "aircraft", "bird")
 RF_LINKS = ("standard", "fhss", "none")
@@ -79,15 +87,15 @@ class ObjectSpec:
 
     kind: str
     count: int = 1
-    intent: Optional[str] = None
-    target_asset: Optional[str] = None
-    rf_link: Optional[str] = None
-    start: Optional[Tuple[float, float, float]] = None
+    intent: str | None = None
+    target_asset: str | None = None
+    rf_link: str | None = None
+    start: tuple[float, float, float] | None = None
     start_s: float = 0.0
-    size_m: Optional[float] = None
-    id: Optional[str] = None
-    callsign: Optional[str] = None
-    icao24: Optional[str] = None
+    size_m: float | None = None
+    id: str | None = None
+    callsign: str | None = None
+    icao24: str | None = None
     scalable: bool = False
 
 
@@ -101,19 +109,19 @@ class Scenario:
     dt_s: float = 0.1
     seed: int = 0
     area_radius_m: float = 1200.0
-    environment: Environment = Environment()
-    objects: Tuple[ObjectSpec, ...] = ()
-    swarms: Tuple[SwarmSpec, ...] = ()
+    environment: Environment = field(default_factory=Environment)
+    objects: tuple[ObjectSpec, ...] = ()
+    swarms: tuple[SwarmSpec, ...] = ()
     extra: dict = field(default_factory=dict, compare=False)
 
-    def with_targets(self, n: int) -> "Scenario":
+    def with_targets(self, n: int) -> Scenario:
         """The same scenario with the ``scalable`` object group resized to ``n`` drones."""
         if not any(o.scalable for o in self.objects):
             raise ValueError(f"scenario {self.name!r} has no scalable object group (scalable: true)")
         objs = tuple(replace(o, count=int(n)) if o.scalable else o for o in self.objects)
         return replace(self, objects=objs)
 
-    def with_duration(self, duration_s: float) -> "Scenario":
+    def with_duration(self, duration_s: float) -> Scenario:
         return replace(self, duration_s=float(duration_s))
 
 
@@ -123,18 +131,18 @@ class SimResult:
     truth rows (time then object order), and the raw arrays behind them."""
 
     site: Site
-    detections: List[Detection]
+    detections: list[Detection]
     trajectories: Trajectories
-    object_ids: List[str]
-    object_meta: List[dict]
-    _truth: Optional[List[TruthState]] = None
+    object_ids: list[str]
+    object_meta: list[dict]
+    _truth: list[TruthState] | None = None
 
     def iter_truth(self) -> Iterator[TruthState]:
         """Truth rows (time, then object order) generated on the fly."""
         return _iter_truth_rows(self.trajectories, self.object_meta)
 
     @property
-    def truth(self) -> List[TruthState]:
+    def truth(self) -> list[TruthState]:
         """All truth rows as a list (built on first use; large runs should stream ``iter_truth``)."""
         if self._truth is None:
             self._truth = list(self.iter_truth())
@@ -202,15 +210,15 @@ def scenario_from_dict(doc: Any, source: str = "<scenario>") -> Scenario:
 
     Raises :class:`ScenarioError` listing every problem with its field path.
     """
-    p: List[str] = []
+    p: list[str] = []
     if not isinstance(doc, dict):
         raise ScenarioError([f"top level: expected a mapping, got {type(doc).__name__}"], source)
     _unknown(p, "", doc, _TOP)
     name = doc.get("name", os.path.splitext(os.path.basename(source))[0])
     if not isinstance(name, str):
         p.append(f"name: expected a string, got {name!r}")
-    for key, kw in (("duration_s", dict(positive=True)), ("dt_s", dict(positive=True)),
-                    ("area_radius_m", dict(positive=True)), ("seed", dict(integer=True, lo=0))):
+    for key, kw in (("duration_s", {"positive": True}), ("dt_s", {"positive": True}),
+                    ("area_radius_m", {"positive": True}), ("seed", {"integer": True, "lo": 0})):
         if key in doc:
             _num(p, key, doc[key], **kw)
     env = doc.get("environment", {}) or {}
@@ -309,7 +317,7 @@ def scenario_from_dict(doc: Any, source: str = "<scenario>") -> Scenario:
                     objects=tuple(objects), swarms=tuple(swarms), extra={"description": doc.get("description")})
 
 
-def named_scenarios() -> List[str]:
+def named_scenarios() -> list[str]:
     """Names of the scenarios shipped in ``droneshield.sim/scenarios``."""
     root = importlib.resources.files("droneshield.sim") / "scenarios"
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
@@ -346,7 +354,7 @@ def _ss(seed: int, *keys: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), *keys]))
 
 
-def simulate(scenario: Scenario, seed: Optional[int] = None) -> SimResult:
+def simulate(scenario: Scenario, seed: int | None = None) -> SimResult:
     """Run ``scenario`` (with ``seed``, default the scenario's): truth and detections.
 
     Randomness comes from independent streams keyed by (seed, role, index): object
@@ -408,7 +416,7 @@ def simulate(scenario: Scenario, seed: Optional[int] = None) -> SimResult:
                                    "role": mem.role, "group": mem.group,
                                    "size_m": float(link_rng.uniform(*_SIZE_M["drone"]))}})
     n = len(plans)
-    k_steps = int(round(T / dt)) + 1
+    k_steps = round(T / dt) + 1
     gust = np.empty((n, k_steps, 3))
     for i in range(n):
         gust[i] = _ss(seed, 4, i).standard_normal((k_steps, 3))
@@ -437,7 +445,7 @@ def simulate(scenario: Scenario, seed: Optional[int] = None) -> SimResult:
                      object_meta=meta)
 
 
-def _iter_truth_rows(traj: Trajectories, meta: List[dict]) -> Iterator[TruthState]:
+def _iter_truth_rows(traj: Trajectories, meta: list[dict]) -> Iterator[TruthState]:
     t = np.round(traj.t_s, 6)
     # formation per object and time: swarm members follow their formation schedule
     forms = [m["schedule"].formation_at(t) if m.get("schedule") is not None else None for m in meta]

@@ -24,18 +24,23 @@ clutter draws from lower but overlapping distributions.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, List, Optional
 
 import numpy as np
-
 from droneshield.core.angles import az_el_range_from_enu
 from droneshield.core.frames import GeodeticOrigin, enu_to_geodetic
 from droneshield.core.types import Sensor
 
 from .environment import Environment
 
-__all__ = ["ObjectInfo", "scan_times", "acoustic_emission_times", "simulate_sensor", "OCCLUSION_P",
-           "acoustic_pd", "RawDetection"]
+__all__ = [
+    "OCCLUSION_P",
+    "ObjectInfo",
+    "RawDetection",
+    "acoustic_emission_times",
+    "acoustic_pd",
+    "scan_times",
+    "simulate_sensor",
+]
 
 OCCLUSION_P = 0.08  # camera occlusion probability per step (paper Section VI.B)
 _KAPPA = 12.0
@@ -67,7 +72,7 @@ class RawDetection:
 
     t: float
     fields: dict
-    truth_id: Optional[str]
+    truth_id: str | None
 
 
 def _beta(rng, mu, size=None):
@@ -139,7 +144,7 @@ def acoustic_pd(sensor: Sensor, range_m, env: Environment):
 
 
 def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, duration_s: float,
-                    rng: np.random.Generator, origin=None) -> List[RawDetection]:
+                    rng: np.random.Generator, origin=None) -> list[RawDetection]:
     """All reports of one sensor over the run, as :class:`RawDetection` (time order)."""
     t = scan_times(sensor, duration_s, rng)
     if t.size == 0:
@@ -153,8 +158,7 @@ def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, du
     az, el, rng_m = az_el_range_from_enu(pos - s)
     visible = alive & (rng_m <= sensor.max_range_m)
     n, m = visible.shape
-    out: List[RawDetection] = []
-    tt = np.broadcast_to(t[None, :], (n, m))
+    out: list[RawDetection] = []
     is_drone = (kind == "drone")[:, None]
     is_bird = (kind == "bird")[:, None]
     is_air = (kind == "aircraft")[:, None]
@@ -244,7 +248,7 @@ def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, du
     return out
 
 
-def _clutter(sensor: Sensor, t: np.ndarray, env: Environment, rng: np.random.Generator) -> List[RawDetection]:
+def _clutter(sensor: Sensor, t: np.ndarray, env: Environment, rng: np.random.Generator) -> list[RawDetection]:
     """Poisson(clutter_per_scan) false reports per scan, uniform in the field of view."""
     lam = float(sensor.clutter_per_scan)
     if lam <= 0 or sensor.type == "adsb":
@@ -252,7 +256,7 @@ def _clutter(sensor: Sensor, t: np.ndarray, env: Environment, rng: np.random.Gen
     counts = rng.poisson(lam, t.size)
     k = int(counts.sum())
     times = np.repeat(t, counts)
-    out: List[RawDetection] = []
+    out: list[RawDetection] = []
     typ = sensor.type
     if typ == "camera":
         K = sensor.intrinsics
@@ -271,7 +275,7 @@ def _clutter(sensor: Sensor, t: np.ndarray, env: Environment, rng: np.random.Gen
     mu = {"rf": 0.35, "acoustic": 0.35 if env.acoustic_noise == "urban" else 0.3, "radar": 0.35}[typ]
     conf = _beta(rng, mu, size=k)
     for j in range(k):
-        f: Dict = {"az_deg": float(az[j]), "confidence": float(conf[j])}
+        f: dict = {"az_deg": float(az[j]), "confidence": float(conf[j])}
         if sensor.sigma_el_deg is not None:
             f["el_deg"] = float(el[j])
         if typ == "radar":

@@ -31,25 +31,26 @@ ATTACK_VECTOR commitment (final window ``commit_window_s`` = 5 s):
     altitude lost over the window; ``commit_closing`` True when the
     horizontal distance to the target asset decreases at every sample of it.
 SWARM_COORDINATION ``heading_sync_deg``
-    RMS over moving samples of the member's heading minus the circular-mean
-    heading of its group (same swarm and group) at the same time.
+    median over moving samples of ``|member heading - circular-mean heading of
+    its group (same swarm and group) at the same time|``: the typical
+    synchronisation error (a formation transition or a striker's break-off are
+    brief departures, which a median does not let dominate).
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Dict, Optional, Tuple
 
 import numpy as np
 
 from .kinematics import HOVER_SPEED_MPS
 
 __all__ = [
+    "METRICS",
     "TABLE_B1",
     "TrajectoryStats",
-    "trajectory_stats",
     "heading_sync_deg",
     "inside_ranges",
-    "METRICS",
+    "trajectory_stats",
 ]
 
 INF = float("inf")
@@ -58,7 +59,7 @@ METRICS = ("speed_mps", "altitude_m", "linearity", "hover_ratio", "heading_var_d
 # Table B-I (paper Appendix B) as data: metric -> (low, high). "High (>0.85)" is
 # (0.85, 1]; "Low (<15)" is [0, 15). SWARM_COORDINATION: "varies by role" except the
 # +-2 deg heading synchronisation.
-TABLE_B1: Dict[str, Dict[str, Tuple[float, float]]] = {
+TABLE_B1: dict[str, dict[str, tuple[float, float]]] = {
     "CIVILIAN_DELIVERY": {"speed_mps": (2, 8), "altitude_m": (20, 120), "linearity": (0.85, 1.0),
                           "hover_ratio": (0.40, 0.70), "heading_var_dps": (0, 15)},
     "AERIAL_PHOTOGRAPHY": {"speed_mps": (0, 6), "altitude_m": (30, 200), "linearity": (0.0, 0.45),
@@ -94,10 +95,10 @@ class TrajectoryStats:
     hover_ratio: float
     heading_var_dps: float
     alt_decreasing: bool
-    commit_heading_var_dps: Optional[float] = None
-    commit_descent_m: Optional[float] = None
-    commit_closing: Optional[bool] = None
-    heading_sync_deg: Optional[float] = None
+    commit_heading_var_dps: float | None = None
+    commit_descent_m: float | None = None
+    commit_closing: bool | None = None
+    heading_sync_deg: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -128,23 +129,23 @@ def trajectory_stats(t_s, position_m, velocity_mps, target_xy_m=None, commit_win
     dt = float(np.median(np.diff(t)))
     speed = np.linalg.norm(v, axis=1)
     moving = speed >= HOVER_SPEED_MPS
-    every = max(1, int(round(sample_s / dt)))
+    every = max(1, round(sample_s / dt))
     sub = np.r_[np.arange(0, t.size, every), t.size - 1] if (t.size - 1) % every else np.arange(0, t.size, every)
     step = np.hypot(*np.diff(p[sub, :2], axis=0).T)
     path = float(step.sum())
     net = float(np.hypot(*(p[-1, :2] - p[0, :2])))
     sub_even = np.arange(0, t.size, every)
     rates = _heading_rate_dps(v[sub_even], dt * every)
-    stats = dict(
-        duration_s=float(t[-1] - t[0]),
-        speed_mps=float(speed[moving].mean()) if moving.any() else 0.0,
-        alt_min_m=float(p[:, 2].min()),
-        alt_max_m=float(p[:, 2].max()),
-        linearity=net / path if path > 0 else 1.0,
-        hover_ratio=float(np.mean(~moving)),
-        heading_var_dps=float(rates.std()) if rates.size > 1 else 0.0,
-        alt_decreasing=bool(p[-1, 2] < p[0, 2]),
-    )
+    stats = {
+        "duration_s": float(t[-1] - t[0]),
+        "speed_mps": float(speed[moving].mean()) if moving.any() else 0.0,
+        "alt_min_m": float(p[:, 2].min()),
+        "alt_max_m": float(p[:, 2].max()),
+        "linearity": net / path if path > 0 else 1.0,
+        "hover_ratio": float(np.mean(~moving)),
+        "heading_var_dps": float(rates.std()) if rates.size > 1 else 0.0,
+        "alt_decreasing": bool(p[-1, 2] < p[0, 2]),
+    }
     if target_xy_m is not None:
         w = t >= t[-1] - commit_window_s - 1e-9
         r = _heading_rate_dps(v[w][::every], dt * every)
@@ -157,8 +158,8 @@ def trajectory_stats(t_s, position_m, velocity_mps, target_xy_m=None, commit_win
     return TrajectoryStats(**stats)
 
 
-def heading_sync_deg(velocities_mps: np.ndarray, alive: Optional[np.ndarray] = None) -> np.ndarray:
-    """Per-member RMS heading deviation (deg) from the group's circular-mean heading.
+def heading_sync_deg(velocities_mps: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
+    """Per-member median absolute heading deviation (deg) from the group's circular-mean heading.
 
     ``velocities_mps`` (m, k, 3) ENU of the m members of one group; samples
     where a member is slower than 0.5 m/s horizontally (or not ``alive``) are
@@ -177,11 +178,11 @@ def heading_sync_deg(velocities_mps: np.ndarray, alive: Optional[np.ndarray] = N
     out = np.full(v.shape[0], np.nan)
     for i in range(v.shape[0]):
         if ok[i].any():
-            out[i] = float(np.sqrt(np.mean(dev[i][ok[i]] ** 2)))
+            out[i] = float(np.median(np.abs(dev[i][ok[i]])))
     return out
 
 
-def inside_ranges(intent: str, stats: TrajectoryStats) -> Dict[str, bool]:
+def inside_ranges(intent: str, stats: TrajectoryStats) -> dict[str, bool]:
     """Per metric of Table B-I, whether the trajectory lies inside the class's range.
 
     The altitude is inside when its minimum and maximum both are; for
@@ -189,7 +190,7 @@ def inside_ranges(intent: str, stats: TrajectoryStats) -> Dict[str, bool]:
     hold the heading variance under 8 deg/s, lose altitude and close on the target.
     """
     rng = TABLE_B1[intent]
-    out: Dict[str, bool] = {}
+    out: dict[str, bool] = {}
     for key, (lo, hi) in rng.items():
         if key == "altitude_m":
             out[key] = lo <= stats.alt_min_m and stats.alt_max_m <= hi

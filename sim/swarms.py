@@ -9,7 +9,7 @@ offsets fixed for a formation phase (the formation is oriented once, toward the
 target, when adopted), so a group in formation moves with one velocity: this is
 the "synchronised velocity" of Table III and gives the +-2 deg heading
 synchronisation of Table B-I. A formation transition moves every slot linearly to
-its new place at no more than 0.3 m/s relative speed.
+its new place at no more than 1 m/s relative speed.
 
 Formations (paper V.B): column, wedge, diamond, encirclement (a ring about the
 swarm centre), random (compact random cluster), distributed (wide spacing).
@@ -21,19 +21,19 @@ the target). Roles: leader, scout (ahead and higher), striker, decoy, wingman.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .intents import LIMITS, PlanContext, _asset, _unit, _zigzag
 from .kinematics import FormationSlot, Plan, goto, orbit
 
-__all__ = ["FORMATIONS", "COLLECTIVE_INTENTS", "SwarmSpec", "SwarmMember", "formation_offsets", "make_swarm"]
+__all__ = ["COLLECTIVE_INTENTS", "FORMATIONS", "SwarmMember", "SwarmSpec", "formation_offsets", "make_swarm"]
 
 FORMATIONS = ("column", "wedge", "diamond", "encirclement", "random", "distributed")
 COLLECTIVE_INTENTS = ("reconnaissance", "perimeter_enclosure", "coordinated_attack", "search_pattern", "diversion")
-_MAX_RELATIVE_SPEED_MPS = 0.3
+_MAX_RELATIVE_SPEED_MPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -47,10 +47,10 @@ class SwarmSpec:
     formation: str = "wedge"
     collective_intent: str = "coordinated_attack"
     spacing_m: float = 20.0
-    target_asset: Optional[str] = None
-    transitions: Tuple[Tuple[float, str], ...] = ()
-    speed_mps: Optional[float] = None
-    start: Optional[Tuple[float, float, float]] = None
+    target_asset: str | None = None
+    transitions: tuple[tuple[float, str], ...] = ()
+    speed_mps: float | None = None
+    start: tuple[float, float, float] | None = None
     start_s: float = 0.0
 
     def __post_init__(self):
@@ -73,9 +73,9 @@ class SwarmMember:
     plan: Plan
     role: str
     group: str
-    target_asset: Optional[str]
-    formation_times_s: Tuple[float, ...]
-    formations: Tuple[str, ...]
+    target_asset: str | None
+    formation_times_s: tuple[float, ...]
+    formations: tuple[str, ...]
     extra: dict = field(default_factory=dict, compare=False)
 
     def formation_at(self, t_s: np.ndarray) -> np.ndarray:
@@ -146,7 +146,7 @@ def _leader_path(spec, rng, duration, ctx, asset, start, v):
 
 
 def make_swarm(spec: SwarmSpec, rng: np.random.Generator, duration_s: float, ctx: PlanContext,
-               first_index: int) -> List[SwarmMember]:
+               first_index: int) -> list[SwarmMember]:
     """Plans for every member of ``spec``. ``first_index`` is the index the first
     member will have in the integrated object set (members follow leaders by index)."""
     n = int(spec.size)
@@ -166,7 +166,7 @@ def make_swarm(spec: SwarmSpec, rng: np.random.Generator, duration_s: float, ctx
     n_decoy = max(1, n // 3) if spec.collective_intent == "diversion" and n >= 3 else 0
     groups = [("main", n - n_decoy)] + ([("decoy", n_decoy)] if n_decoy else [])
     phases = ((spec.start_s, spec.formation),) + tuple(sorted((float(t), f) for t, f in spec.transitions))
-    members: List[SwarmMember] = []
+    members: list[SwarmMember] = []
     index = first_index
     for gname, gsize in groups:
         leader_index = index
@@ -201,7 +201,7 @@ def make_swarm(spec: SwarmSpec, rng: np.random.Generator, duration_s: float, ctx
             role = "leader" if k == 0 else ("scout" if k in scouts else "wingman")
             if gname == "decoy":
                 role = "decoy"
-            kw = dict(start_s=spec.start_s, gust_scale=1.0)
+            kw = {"start_s": spec.start_s, "gust_scale": 1.0}
             if k == 0:
                 plan = Plan(tuple(p0), v0, lim, tuple(g_segs), **kw)
             else:
@@ -227,7 +227,7 @@ def make_swarm(spec: SwarmSpec, rng: np.random.Generator, duration_s: float, ctx
     return members
 
 
-def swarm_specs_from_dicts(items: Sequence[dict]) -> List[SwarmSpec]:
+def swarm_specs_from_dicts(items: Sequence[dict]) -> list[SwarmSpec]:
     """Build :class:`SwarmSpec` from scenario dicts (keys as the dataclass fields)."""
     out = []
     for d in items:
