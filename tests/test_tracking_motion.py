@@ -156,3 +156,9 @@ def test_models_are_built_by_name_from_config_and_bad_configs_say_why():
         motion_model_from_config({"name": "cv", "q": 1})
     with pytest.raises(ValueError, match="share one state dimension"):
         ModeSet((ConstantVelocity(), ConstantAcceleration()))
+
+
+def test_negative_or_nan_time_steps_are_rejected_with_a_clear_error():
+    for bad in (np.array([0.5, -0.1]), np.array([np.nan]), np.array([np.inf])):
+        with pytest.raises(ValueError, match="dt_s must be finite"):
+            ConstantVelocity().predict(np.zeros((len(bad), 6)), np.zeros((len(bad), 6, 6)), bad)

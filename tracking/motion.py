@@ -60,6 +60,11 @@ def _as_dt(dt_s) -> np.ndarray:
     dt = np.atleast_1d(np.asarray(dt_s, dtype=float))
     if dt.ndim != 1:
         raise ValueError(f"dt_s must be a scalar or a 1-D array of seconds, got shape {dt.shape}")
+    if not np.all(dt >= 0.0):  # also catches NaN
+        bad = dt[~(dt >= 0.0)]
+        raise ValueError(f"dt_s must be finite and >= 0 s (prediction runs forward only), got {bad[:5].tolist()}")
+    if not np.all(np.isfinite(dt)):
+        raise ValueError("dt_s must be finite seconds, got inf")
     return dt
 
 
@@ -426,7 +431,7 @@ class ModeSet:
             return np.broadcast_to(np.asarray(self.matrix, dtype=float), (dt.shape[0], M, M)).copy()
         if M == 1:
             return np.ones((dt.shape[0], 1, 1))
-        stay = np.exp(-np.abs(dt)[:, None] / np.asarray(self.sojourn_s)[None, :])  # (n, M)
+        stay = np.exp(-dt[:, None] / np.asarray(self.sojourn_s)[None, :])  # (n, M)
         Pi = np.repeat(((1.0 - stay) / (M - 1))[:, :, None], M, axis=2)
         idx = np.arange(M)
         Pi[:, idx, idx] = stay
