@@ -120,9 +120,22 @@ def test_one_camera_model_serves_rows_from_several_cameras():
 def test_bbox_size_model_shrinks_with_range_and_its_jacobian_is_exact():
     x, _ = points_in_view(N)
     model = BBoxSizeModel(CAM, DRONE_SIZE_M["quadcopter"], 12.0, 1.0)
-    r = np.linalg.norm(x[:, :3] - np.asarray(CAM.position), axis=1)
-    np.testing.assert_allclose(model.h(x)[:, 0], np.sqrt(1000.0 * 1010.0) * 0.35 / r, rtol=1e-12)
+    depth = CAM.to_camera(x[:, :3])[:, 2]
+    np.testing.assert_allclose(model.h(x)[:, 0], 1000.0 * 0.35 / depth, rtol=1e-12)
     assert_jacobian_matches(model, x)
+
+
+def test_bbox_width_is_what_a_pinhole_camera_shows_of_a_fronto_parallel_drone():
+    # Without distortion, the two tips of a 0.45 m span facing the camera project
+    # exactly f_x L / Z apart, wherever the drone is in the image.
+    cam = CameraModel((5.0, -3.0, 10.0), 30.0, 5.0, 0.0, Intrinsics(1000.0, 1010.0, 640.0, 360.0, 1280, 720))
+    centres = np.asarray(cam.position) + cam.back_project(np.array([[640.0, 360.0], [100.0, 650.0]])) * 80.0
+    right = cam.R_cam_to_enu[:, 0]
+    uv_a = cam.project(centres - 0.225 * right)[0]
+    uv_b = cam.project(centres + 0.225 * right)[0]
+    width = np.linalg.norm(uv_b - uv_a, axis=1)
+    x = np.concatenate([centres, np.zeros((2, 3))], -1)
+    np.testing.assert_allclose(BBoxSizeModel(cam, 0.45, 5.0, 1.0).h(x)[:, 0], width, rtol=1e-12)
 
 
 def test_azimuth_residual_wraps_across_north():
@@ -270,14 +283,14 @@ def test_bbox_size_evidence_only_for_classes_of_known_size():
     np.testing.assert_array_equal(mask, [True, False, True])
     np.testing.assert_allclose(z[:, 0], [20.0, 40.0])
     np.testing.assert_allclose(model.size_m, [0.35, 1.2])
-    # Weak evidence: sigma at least 30 % of the measured size.
+    # Weak evidence: sigma at least 30 % of the measured width.
     assert np.all(np.sqrt(model.R()[:, 0, 0]) >= 0.3 * z[:, 0])
 
 
 def test_bbox_size_evidence_shrinks_the_range_uncertainty_of_a_single_camera_track():
     from droneshield.tracking.filters import EKF
 
-    # A quadcopter 60 m out spans ~6 px: the size says the range to ~25 m.
+    # A quadcopter 60 m out spans ~6 px: the width says the depth to ~20 m.
     r_true = 60.0
     u = CAM.back_project(np.array([[500.0, 300.0]]))[0]
     x_true = np.concatenate([np.asarray(CAM.position) + u * r_true, [5.0, 0.0, 0.0]])[None]

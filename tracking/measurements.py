@@ -65,10 +65,13 @@ MIN_CAMERA_DEPTH_M = 1e-3
 #: The camera model is trusted out to this multiple of the image corner's normalised radius.
 CAMERA_FOV_MARGIN = 1.5
 
-#: Largest physical dimension (m) of drone classes, for bbox-size range evidence.
-#: Typical values: a small quadcopter (DJI Mavic/Phantom class, motor-to-motor
-#: diagonal) 0.35 m; a hexacopter 0.6 m; a small fixed-wing (wingspan) 1.2 m.
+#: Typical span (m) of drone classes, for bbox-width range evidence: a small
+#: quadcopter (DJI Mavic/Phantom class, motor-to-motor diagonal) 0.35 m; a
+#: hexacopter 0.6 m; a small fixed-wing (wingspan) 1.2 m; the generic detector
+#: class "drone" 0.45 m, the middle of the 0.3-0.6 m of common small UAS (the
+#: simulator draws drone spans uniformly from that range).
 DRONE_SIZE_M = {
+    "drone": 0.45,
     "quadcopter": 0.35,
     "hexacopter": 0.6,
     "fixed_wing": 1.2,
@@ -548,46 +551,56 @@ class CameraPixelModel(_RowModel):
 
 
 class BBoxSizeModel(_RowModel):
-    r"""Weak range evidence from the apparent bbox size (px) of a drone of known size.
+    r"""Weak range evidence from the bbox width (px) of a drone of known span.
+
+    A fronto-parallel object of span :math:`L` at depth :math:`Z` along the
+    optical axis :math:`a` (the pinhole model) spans
 
     .. math::
 
-        s_{px} = \frac{f L}{\lVert p - c \rVert},\quad f = \sqrt{f_x f_y},\qquad
-        \sigma_s^2 = 2\sigma_{px}^2 + (\kappa\, s_{meas})^2
+        w_{px} = \frac{f_x L}{Z},\quad Z = a^T (p - c),\qquad
+        \frac{\partial w}{\partial p} = -\frac{f_x L}{Z^2} a^T,\qquad
+        \sigma_w^2 = 2\sigma_{px}^2 + (\kappa\, w_{meas})^2
 
-    ``size_m`` (n,) is the class's largest dimension :math:`L` (m,
-    :data:`DRONE_SIZE_M`); ``measured_px`` (n,) the measured size
-    ``max(width, height)`` used only to set the noise; ``relative_sigma``
-    :math:`\kappa` (default 0.3) expresses the unknown aspect (weak evidence).
+    ``size_m`` (n,) is the class span :math:`L` (m, :data:`DRONE_SIZE_M`);
+    ``measured_px`` (n,) the measured bbox width, used only to set the noise;
+    ``relative_sigma`` :math:`\kappa` (default 0.3) covers the unknown aspect
+    and the spread of real spans within a class (weak evidence). Depth is
+    clamped to :data:`MIN_CAMERA_DEPTH_M` (zero Jacobian behind the camera).
     """
 
     def __init__(self, cameras, size_m, measured_px, sigma_px, relative_sigma: float = 0.3):
         cam = _stack_cameras(cameras)
         self.cam_position = cam["position"]
-        self.focal_px = np.sqrt(cam["fx"] * cam["fy"])
+        self.cam_axis = cam["R_cam_to_enu"][:, :, 2]  # optical axis in ENU (n, 3)
+        self.fx_px = cam["fx"]
         self.size_m = _positive(_rows(size_m, None, "size_m"), "size_m")
         meas = _rows(measured_px, None, "measured_px")
         sig_px = _positive(_rows(sigma_px, None, "sigma_px"), "sigma_px")
         self.sigma = np.sqrt(2.0 * sig_px**2 + (float(relative_sigma) * meas) ** 2)
         self.dim = 1
         self.angle_mask = np.zeros(1, dtype=bool)
-        self._row_arrays = ("cam_position", "focal_px", "size_m", "sigma")
+        self._row_arrays = ("cam_position", "cam_axis", "fx_px", "size_m", "sigma")
         self._check_rows()
 
     def _sigmas(self):
         return np.broadcast_to(self.sigma, (self.n_rows,))[:, None]
 
-    def h(self, x):
-        """Apparent size (..., 1) in px."""
+    def _depth(self, x):
         d = np.asarray(x, dtype=float)[..., 0:3] - self.cam_position
-        r = np.maximum(np.linalg.norm(d, axis=-1), MIN_CAMERA_DEPTH_M)
-        return (self.focal_px * self.size_m / r)[..., None]
+        return np.sum(d * self.cam_axis, axis=-1)
+
+    def h(self, x):
+        """Predicted bbox width (..., 1) in px."""
+        Z = np.maximum(self._depth(x), MIN_CAMERA_DEPTH_M)
+        return (self.fx_px * self.size_m / Z)[..., None]
 
     def jacobian(self, x):
-        """d s_px / dx (..., 1, 6)."""
-        d = np.asarray(x, dtype=float)[..., 0:3] - self.cam_position
-        r = np.maximum(np.linalg.norm(d, axis=-1), MIN_CAMERA_DEPTH_M)
-        g = -(self.focal_px * self.size_m / r**3)[..., None] * d
+        """d w_px / dx (..., 1, 6), px per m; zero where the depth is clamped."""
+        Zraw = self._depth(x)
+        Z = np.maximum(Zraw, MIN_CAMERA_DEPTH_M)
+        k = np.where(Zraw > MIN_CAMERA_DEPTH_M, -self.fx_px * self.size_m / (Z * Z), 0.0)
+        g = k[..., None] * self.cam_axis
         return np.concatenate([g, np.zeros_like(g)], -1)[..., None, :]
 
 
@@ -686,15 +699,15 @@ def bbox_size_for(
     """Bbox-size range evidence for camera detections whose class size is known.
 
     Returns ``(model, z, mask)``: ``mask`` (n,) marks detections with a bbox
-    and a class in :data:`DRONE_SIZE_M`; ``model`` and ``z`` (k, 1) px cover
-    those rows only (``model`` is None when there are none).
+    and a class in :data:`DRONE_SIZE_M`; ``model`` and ``z`` (k, 1), the bbox
+    widths in px, cover those rows only (``model`` is None when there are none).
     """
     dets = list(detections)
     mask = np.array([d.bbox is not None and drone_size_m(d.cls) is not None for d in dets], dtype=bool)
     if not mask.any():
         return None, np.zeros((0, 1)), mask
     sel = [d for d, m in zip(dets, mask) if m]
-    meas = np.array([max(d.bbox[2] - d.bbox[0], d.bbox[3] - d.bbox[1]) for d in sel], dtype=float)
+    meas = np.array([d.bbox[2] - d.bbox[0] for d in sel], dtype=float)
     sizes = np.array([drone_size_m(d.cls) for d in sel])
     model = BBoxSizeModel(
         sensor.camera_model(), sizes, meas, _sigma_column(sensor, sel, "sigma_px"), relative_sigma=relative_sigma
