@@ -28,7 +28,11 @@ def parser(description: str) -> argparse.ArgumentParser:
 
 
 def single_core() -> None:
-    """Pin BLAS/OpenMP pools to one thread (the floors are on one core); call before numpy work."""
+    """Run on one core: BLAS/OpenMP pools limited to one thread (the tracker itself is single-threaded).
+
+    The process is not pinned to a fixed CPU: on a shared machine a fixed CPU
+    may be the busy one; one thread never uses more than one core at a time.
+    """
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     try:
@@ -37,12 +41,6 @@ def single_core() -> None:
         threadpool_limits(1)
     except ImportError:
         pass
-    if hasattr(os, "sched_setaffinity"):
-        try:
-            cpus = sorted(os.sched_getaffinity(0))
-            os.sched_setaffinity(0, {cpus[0]})
-        except OSError:
-            pass
 
 
 def emit(obj: dict[str, Any]) -> None:
@@ -157,3 +155,121 @@ def ratio(a, b):
     if a is None or b is None or b == 0:
         return None
     return float(a) / float(b)
+
+
+# --------------------------------------------------------------------------- simulated sensors
+
+
+def observe(site, traj, ids: Sequence[str], kinds, seed: int, duration_s: float, t_offset_s: float = 0.0, id_start: int = 0,
+            rf_link: str = "standard", size_m: float = 0.35, environment=None) -> list[Detection]:
+    """Detections of every sensor of ``site`` of the trajectories ``traj`` (sim ``Trajectories``), via the
+    simulator's sensor models (``droneshield.sim.sensors.simulate_sensor``).
+
+    ``ids`` (n,) truth ids; ``kinds`` (n,) object kinds ("drone", "aircraft", "bird"); times of the
+    trajectories start at 0 and ``t_offset_s`` is added to every detection
+    (so a long stream can be simulated chunk by chunk). Detection ids count
+    from ``id_start``; ``extra["truth_id"]`` names the object (None for
+    clutter; evaluation only, the tracker never reads it).
+    """
+    from droneshield.sim.environment import Environment
+    from droneshield.sim.sensors import ObjectInfo, simulate_sensor
+
+    n = traj.position.shape[0]
+    kinds = np.asarray(kinds, dtype=object)
+    info = ObjectInfo(
+        ids=np.asarray(list(ids), dtype=object),
+        kind=kinds,
+        rf_link=np.full(n, rf_link, dtype=object),
+        size_m=np.full(n, size_m, float),
+        icao24=np.full(n, None, dtype=object),
+        callsign=np.full(n, None, dtype=object),
+    )
+    env = environment or Environment()
+    raw = []
+    for j, s in enumerate(site.sensors):
+        rng = np.random.default_rng([seed, j, round(t_offset_s * 1000)])
+        raw.extend((s.id, r) for r in simulate_sensor(s, traj, info, env, duration_s, rng, origin=site.origin))
+    raw.sort(key=lambda sr: sr[1].t)
+    out = []
+    for k, (sid, r) in enumerate(raw):
+        out.append(Detection(t=r.t + t_offset_s, sensor=sid, id=id_start + k, **r.fields, extra={"truth_id": r.truth_id}))
+    return out
+
+
+def truth_states(traj, ids: Sequence[str], kind: str = "drone", t_offset_s: float = 0.0, every: int = 1):
+    """Truth records of sim ``Trajectories`` (every ``every``-th sample), ENU m, m/s."""
+    from droneshield.core.types import TruthState
+
+    out = []
+    for k in range(0, traj.t_s.size, every):
+        t = float(traj.t_s[k]) + t_offset_s
+        for i, oid in enumerate(ids):
+            if traj.alive[i, k]:
+                out.append(TruthState(t=t, id=oid, position=tuple(map(float, traj.position[i, k])),
+                                      velocity=tuple(map(float, traj.velocity[i, k])), kind=kind))
+    return out
+
+
+# --------------------------------------------------------------------------- named scenarios
+
+RADAR_SCENARIO = "radar"
+
+
+@dataclass
+class Scenario:
+    """A simulated run: site, detections (time order), truth, and the scan period used for batching."""
+
+    name: str
+    site: Any
+    detections: list[Detection]
+    truth: list
+    scan_period_s: float
+    sim: Any = None
+
+    @property
+    def radars(self):
+        return tuple(s for s in self.site.sensors if s.type == "radar")
+
+
+def simulate(name: str, seed: int, targets: int | None = None, duration_s: float | None = None,
+             scan_period_s: float | None = None) -> Scenario:
+    """Simulate a named scenario of ``droneshield.sim`` (optionally resized / shortened).
+
+    ``scan_period_s`` (default: the slowest radar's, else 1 s) is the batch
+    length handed to the trackers per call.
+    """
+    from droneshield.sim.scenario import load_scenario
+    from droneshield.sim.scenario import simulate as sim_run
+
+    sc = load_scenario(name)
+    if targets is not None:
+        sc = sc.with_targets(int(targets))
+    if duration_s is not None:
+        sc = sc.with_duration(float(duration_s))
+    res = sim_run(sc, seed)
+    detections = through_formats(res.detections, res.site)
+    if scan_period_s is None:
+        radars = [s.scan_period_s for s in res.site.sensors if s.type == "radar"]
+        scan_period_s = max(radars) if radars else 1.0
+    return Scenario(name, res.site, detections, res.truth, float(scan_period_s), res)
+
+
+def through_formats(detections: Sequence[Detection], site) -> list[Detection]:
+    """Detections as ``droneshield track`` would see them: written and read back by ``core.formats``
+    with the site (so ADS-B lat/lon get their ENU position, exactly as from a file)."""
+    import io
+
+    from droneshield.core import formats
+
+    buf = io.StringIO()
+    formats.write_detections(buf, detections)
+    buf.seek(0)
+    res = formats.read_detections(buf, site=site)
+    if res.issues:
+        raise ValueError("simulated detections failed validation: " + "; ".join(map(str, res.issues[:5])))
+    return list(res.records)
+
+
+def radar_scenario(n_targets: int, duration_s: float, seed: int) -> Scenario:
+    """The simulator's radar-only scenario with ``n_targets`` drones."""
+    return simulate(RADAR_SCENARIO, seed, targets=n_targets, duration_s=duration_s)

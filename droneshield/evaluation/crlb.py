@@ -251,13 +251,15 @@ def posterior_crlb(
     prior_cov: np.ndarray | None = None,
     exclude: Sequence[str] = DEFAULT_EXCLUDE,
     use_pd: bool = True,
+    sensor_of_row: Sequence[str] | None = None,
 ) -> PcrlbResult:
     """Recursive posterior CRLB (Tichavský 1998) of one trajectory under the CV model.
 
     ``t_s`` (K,) measurement times in seconds; ``states_enu`` (K, 6) true
     [e, n, u, ve, vn, vu] at those times; every sensor that sees the target at
     ``t_s[k]`` is taken to report then (pass the sensors' own report times to
-    model asynchronous rates). ``prior_cov`` (6, 6) is the initial bound
+    model asynchronous rates, or give ``sensor_of_row``: the one sensor id that
+    reports at each row, e.g. the merged scan schedule of the site). ``prior_cov`` (6, 6) is the initial bound
     (default: 1e6 m^2 position, 1e4 m^2/s^2 velocity, i.e. nearly no prior).
     """
     t = np.asarray(t_s, float)
@@ -274,6 +276,8 @@ def posterior_crlb(
                 J = np.linalg.inv(cv_process_noise(dt, q_mps2) + F @ np.linalg.inv(J) @ F.T)
         p = X[k : k + 1, :3]
         for s in sensors:
+            if sensor_of_row is not None and s.id != sensor_of_row[k]:
+                continue
             if not sensor_sees(s, p)[0]:
                 continue
             H = state_jacobian(s, X[k : k + 1])[0]

@@ -302,6 +302,9 @@ class TrackingScores:
     first_match_t: dict[Any, float] = field(default_factory=dict)  # truth id -> first matched time (s)
     truth_first_t: dict[Any, float] = field(default_factory=dict)  # truth id -> first appearance (s)
     vel_sq_err_sum: float = 0.0
+    # (t_s, truth id, track id, distance_m, truth ENU position) of every CLEAR-MOT match; filled when
+    # evaluate_tracks(record_matches=True)
+    matches: list[tuple] = field(default_factory=list)
 
     @property
     def mota(self) -> float:
@@ -338,7 +341,7 @@ class TrackingScores:
             "gospa_terms_unit": "m^2 (p=2 terms; gospa_mean in m)",
             "ospa_mean": _mean(self.ospa_t),
             "mota": self.mota,
-            "motp_m": self.motp_m,
+            "motp_m": float(self.motp_m),
             "id_switches": int(self.id_switches),
             "id_switches_per_10_track_min": self.id_switches_per_10_track_min,
             "track_minutes": self.track_time_s / 60.0,
@@ -375,6 +378,7 @@ def evaluate_tracks(
     max_age_s: float = 2.0,
     eval_times_s: np.ndarray | None = None,
     kinds: Sequence[str] | None = None,
+    record_matches: bool = False,
 ) -> TrackingScores:
     """Score tracks against truth over time (ENU m, s). See the module docstring for the rules.
 
@@ -382,6 +386,7 @@ def evaluate_tracks(
     ``max_age_s``: a track without a snapshot for longer is no longer reported.
     ``eval_times_s``: evaluation times (default: the truth grid).
     ``kinds``: restrict truth to these object kinds.
+    ``record_matches``: keep every CLEAR-MOT match in ``TrackingScores.matches``.
     """
     TT = truth if isinstance(truth, TruthTable) else TruthTable.from_states(truth, kinds=kinds)
     TK = tracks if isinstance(tracks, TrackTable) else TrackTable.from_states(tracks)
@@ -405,6 +410,7 @@ def evaluate_tracks(
     nees6: list[float] = []
     nees3: list[float] = []
     first_match: dict[Any, float] = {}
+    matches_out: list[tuple] = []
     truth_first: dict[Any, float] = {}
     alive_any = ~np.all(np.isnan(TT.state[..., 0]), axis=0) if TT.n_objects else np.zeros(0, bool)
     for j in np.flatnonzero(alive_any):
@@ -475,6 +481,8 @@ def evaluate_tracks(
             vel_sq += float(np.sum((TK.state[s, 3:] - tr_at[q, r, 3:]) ** 2))
             n_match += 1
             first_match.setdefault(TT.ids[j], float(t))
+            if record_matches:
+                matches_out.append((float(t), TT.ids[j], TK.track_ids[i], float(d), tr_at[q, r, :3].copy()))
             if s not in nees_seen:
                 nees_seen.add(s)
                 e = TK.state[s] - tr_at[q, r]
@@ -514,6 +522,7 @@ def evaluate_tracks(
         first_match_t=first_match,
         truth_first_t=truth_first,
         vel_sq_err_sum=vel_sq,
+        matches=matches_out,
     )
 
 

@@ -1,0 +1,159 @@
+"""Passive-only tracking (3 RF azimuth-only + 2 acoustic az/el arrays, no range) against the Cramér–Rao bound.
+
+    .venv/bin/python benchmarks/passive_crlb.py [--seeds 1 2 3] [--duration-s 90] [--quick]
+
+Stone Soup cannot start tracks from angles alone, so there is no peer here:
+our tracker (default configuration) is scored against the geometry's limits.
+For each seed of the simulator's ``passive-only`` scenario:
+
+* ``rmse_m`` over CLEAR-MOT matches (threshold = cutoff 50 m) and, over the
+  very same matched truth positions, ``crlb_rmse_m``: the RMS of the
+  single-scan CRLB ``sqrt(trace J^-1)`` of the sensors covering the point
+  (:func:`droneshield.evaluation.crlb.crlb_rmse_m`). The floor is
+  ``rmse_m < crlb_rmse_m``: integrating over time must beat one scan.
+  Also ``pcrlb_rmse_m``: the RMS over the same matches of the posterior
+  bound along each drone's true path (CV model with ``--pcrlb-q``, every
+  sensor at its own report times, information reduced by its P_d). Matches
+  where the geometry leaves the point unobservable in 3-D (a drone beyond
+  the acoustic arrays' range: azimuths alone do not fix its height; the
+  tracker's height prior does) are counted in ``crlb_unobservable_matches``
+  and left out of both bounds and of ``rmse_m_same_matches``.
+* ``nees_mean`` (6-D) with its 95% chi-square interval;
+* confirmation latency: for each drone, the time from its entry into the
+  coverage (``max_range_m``) of at least three sensors to its first match to a
+  confirmed track; the floor is every latency <= 10 s;
+* false tracks per scan: confirmed tracks matched to no truth, averaged over
+  the evaluation steps (10 Hz truth grid); the floor is <= 0.1.
+"""
+from __future__ import annotations
+
+import _common as C
+import numpy as np
+
+
+def coverage_entry_s(site, table, k_min: int = 3):
+    """For each truth object, the first truth time at which >= k_min sensors cover it (None if never)."""
+    from droneshield.evaluation.crlb import sensor_sees
+
+    out = {}
+    for j, oid in enumerate(table.ids):
+        p = table.state[:, j, :3]
+        ok = ~np.isnan(p[:, 0])
+        cnt = np.zeros(p.shape[0], int)
+        if np.any(ok):
+            for s in site.sensors:
+                if s.type == "adsb":
+                    continue
+                seen = np.zeros(p.shape[0], bool)
+                seen[ok] = sensor_sees(s, p[ok])
+                cnt += seen
+        hit = np.flatnonzero(cnt >= k_min)
+        out[oid] = float(table.t_s[hit[0]]) if hit.size else None
+    return out
+
+
+def pcrlb_along_truth(site, detections, table, q_mps2: float):
+    """Posterior CRLB position-RMSE bound (m) per truth id as (times, bound) using each sensor's report times."""
+    from droneshield.evaluation.crlb import posterior_crlb
+
+    times = {}
+    for d in detections:
+        times.setdefault(d.sensor, set()).add(round(d.t, 6))
+    rows = sorted((t, sid) for sid, ts in times.items() for t in ts)
+    rt = np.array([r[0] for r in rows])
+    rs = [r[1] for r in rows]
+    out = {}
+    for j, oid in enumerate(table.ids):
+        X = table.at(rt)[:, j, :]
+        ok = ~np.isnan(X[:, 0])
+        if not np.any(ok):
+            continue
+        idx = np.flatnonzero(ok)
+        res = posterior_crlb(site, rt[idx], X[idx], q_mps2, sensor_of_row=[rs[i] for i in idx])
+        out[oid] = (res.t_s, res.rmse_pos_m)
+    return out
+
+
+def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: float):
+    from droneshield.evaluation import TruthTable, crlb_rmse_m, evaluate_tracks
+
+    sc = C.simulate("passive-only", seed, duration_s=duration_s, scan_period_s=batch_s)
+    batches = C.scan_batches(sc.detections, sc.scan_period_s)
+    ours = C.run_ours(sc.site, batches)
+    table = TruthTable.from_states(sc.truth)
+    scores = evaluate_tracks(table, ours.tracks, cutoff_m=cutoff_m, record_matches=True)
+    s = scores.summary()
+    m = scores.matches
+    pos = np.array([x[4] for x in m]).reshape(-1, 3)
+    bound = crlb_rmse_m(sc.site, pos) if len(m) else np.zeros(0)
+    fin = np.isfinite(bound)
+    err = np.array([x[3] for x in m])
+    pc = pcrlb_along_truth(sc.site, sc.detections, table, q_mps2)
+    pcb = []
+    for t, oid, *_ in m:
+        tb, b = pc[oid]
+        k = max(int(np.searchsorted(tb, t + 1e-9)) - 1, 0)
+        pcb.append(b[k])
+    pcb = np.asarray(pcb)
+    entry = coverage_entry_s(sc.site, table)
+    lat = {}
+    for oid, t_in in entry.items():
+        if t_in is None:
+            continue
+        t_first = scores.first_match_t.get(oid)
+        lat[oid] = None if t_first is None else max(0.0, t_first - t_in)
+    never = [k for k, v in lat.items() if v is None]
+    worst = max((v for v in lat.values() if v is not None), default=None)
+    return {
+        "seed": seed,
+        "n_drones": s["n_truth"],
+        **C.metric_subset(s),
+        "nees_pos_mean": s["nees_pos_mean"],
+        "nees_pos_interval_95": s["nees_pos_interval_95"],
+        "crlb_rmse_m": float(np.sqrt(np.mean(bound[fin] ** 2))) if np.any(fin) else None,
+        "rmse_m_same_matches": float(np.sqrt(np.mean(err[fin] ** 2))) if np.any(fin) else None,
+        "crlb_unobservable_matches": int(np.sum(~fin)),
+        "pcrlb_rmse_m": float(np.sqrt(np.mean(pcb[fin] ** 2))) if np.any(fin) else None,
+        "confirm_latency_s": lat,
+        "confirm_latency_max_s": worst,
+        "never_confirmed": never,
+        "time_per_scan": C.timing_summary(ours.scan_times_s),
+        "stats": ours.stats,
+    }
+
+
+def main(argv=None) -> int:
+    p = C.parser(__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds (default: --seed)")
+    p.add_argument("--duration-s", type=float, default=None, help="default: the scenario's")
+    p.add_argument("--cutoff-m", type=float, default=50.0)
+    p.add_argument("--pcrlb-q", type=float, default=1.0, help="CV process-noise density of the PCRLB (m^2/s^3)")
+    p.add_argument("--batch-s", type=float, default=0.5, help="detections handed to the tracker per call (s)")
+    args = p.parse_args(argv)
+    seeds = args.seeds or [args.seed]
+    if args.quick:
+        seeds, args.duration_s = seeds[:1], 15.0
+    C.single_core()
+    runs = [run_seed(sd, args.duration_s, args.cutoff_m, args.pcrlb_q, args.batch_s) for sd in seeds]
+
+    def all_(f):
+        return all(f(r) for r in runs)
+
+    acceptance = {
+        "every_drone_confirmed_within_10s": all_(
+            lambda r: not r["never_confirmed"] and r["confirm_latency_max_s"] is not None
+            and r["confirm_latency_max_s"] <= 10.0),
+        "false_tracks_per_scan_le_0.1": all_(lambda r: r["false_tracks_per_step"] is not None
+                                             and r["false_tracks_per_step"] <= 0.1),
+        "rmse_below_single_scan_crlb": all_(lambda r: r["rmse_m_same_matches"] is not None
+                                            and r["rmse_m_same_matches"] < r["crlb_rmse_m"]),
+        "nees_inside_95_interval": all_(lambda r: r["nees_mean"] is not None
+                                        and r["nees_interval_95"][0] <= r["nees_mean"] <= r["nees_interval_95"][1]),
+    }
+    C.emit({"benchmark": "passive_crlb", "scenario": "passive-only", "quick": bool(args.quick),
+            "cutoff_m": args.cutoff_m, "pcrlb_q_mps2": args.pcrlb_q, "runs": runs, "acceptance": acceptance})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""Each benchmark's ``--quick`` run finishes in seconds and prints one JSON object with its keys.
+
+The benchmarks are scripts (``benchmarks/*.py``); they run here in-process
+(``main(["--quick"])``) so that the imports are paid once. Selected by
+``make bench-smoke`` (``-k bench_smoke``).
+"""
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _run(name, capsys, *extra):
+    sys.path.insert(0, str(BENCH))
+    try:
+        mod = importlib.import_module(name)
+        rc = mod.main(["--quick", *extra])
+    finally:
+        sys.path.remove(str(BENCH))
+    out = capsys.readouterr().out.strip().splitlines()
+    assert rc == 0
+    assert len(out) == 1, "a benchmark prints exactly one JSON line"
+    return json.loads(out[0])
+
+
+METRICS = ("gospa_mean", "rmse_m", "nees_mean", "mota", "id_switches")
+
+
+def test_bench_smoke_stonesoup_radar_compares_both_trackers(capsys):
+    pytest.importorskip("stonesoup")
+    res = _run("stonesoup_radar", capsys)
+    row = res["results"][0]
+    for side in ("ours", "stonesoup"):
+        for key in METRICS:
+            assert key in row[side]
+        assert row[side]["time_per_scan"]["n_scans"] > 0
+    assert set(row["ratios_ours_over_stonesoup"]) >= {"gospa_mean", "rmse_m", "time_per_scan_mean"}
+
+
+def test_bench_smoke_scaling_reports_a_row_per_size(capsys):
+    pytest.importorskip("stonesoup")
+    res = _run("scaling", capsys)
+    sizes = [r["n_targets"] for r in res["rows"]]
+    assert sizes == sorted(sizes) and len(sizes) >= 2
+    assert res["rows"][0]["ours"]["median_ms"] > 0
+    assert "stonesoup" in res["rows"][0]
+
+
+def test_bench_smoke_saturation_reports_median_and_p99(capsys):
+    res = _run("saturation", capsys)
+    t = res["rows"][0]["per_window"]
+    assert 0 < t["median_ms"] <= t["p99_ms"] <= t["max_ms"]
+
+
+def test_bench_smoke_crossing_reports_id_switch_rate(capsys):
+    res = _run("crossing", capsys)
+    assert res["track_minutes"] > 0
+    assert res["id_switches_per_10_track_min"] == pytest.approx(10 * res["id_switches"] / res["track_minutes"])
+
+
+def test_bench_smoke_passive_crlb_reports_the_bound_and_latency(capsys):
+    res = _run("passive_crlb", capsys)
+    run = res["runs"][0]
+    for key in ("rmse_m", "crlb_rmse_m", "pcrlb_rmse_m", "nees_mean", "nees_interval_95", "confirm_latency_s",
+                "false_tracks_per_step"):
+        assert key in run
+    assert set(res["acceptance"]) == {"every_drone_confirmed_within_10s", "false_tracks_per_scan_le_0.1",
+                                      "rmse_below_single_scan_crlb", "nees_inside_95_interval"}
+
+
+def test_bench_smoke_memory_stream_reports_start_and_end_rss(capsys):
+    res = _run("memory_stream", capsys)
+    assert res["rss_start_mib"] > 0 and res["rss_end_mib"] > 0
+    assert len(res["samples"]) >= 2
+    assert res["n_detections"] > 0
+
+
+def test_bench_smoke_real_adsb_runs_or_says_why_not(capsys):
+    pytest.importorskip("pandas")
+    res = _run("real_adsb", capsys)
+    if "skipped" in res:
+        pytest.skip(res["skipped"])
+    assert res["n_aircraft"] > 0
+    for key in METRICS:
+        assert key in res["ours"]
