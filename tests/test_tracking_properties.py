@@ -18,6 +18,7 @@ from droneshield.tracking.measurements import (
     AzElModel,
     AzElRangeModel,
     AzimuthModel,
+    AzRangeModel,
     BBoxSizeModel,
     CameraPixelModel,
     PositionModel,
@@ -39,6 +40,7 @@ def make_model(kind):
         "az": lambda: AzimuthModel(SENSOR, 1.0),
         "azel": lambda: AzElModel(SENSOR, 0.5, 0.5),
         "radar": lambda: AzElRangeModel(SENSOR, 0.2, 0.2, 2.0),
+        "radar2d": lambda: AzRangeModel(SENSOR, 0.2, 2.0),
         "acoustic_az": lambda: AcousticAzimuthModel(SENSOR, 3.0),
         "acoustic_azel": lambda: AcousticAzElModel(SENSOR, 3.0, 3.0),
         "camera": lambda: CameraPixelModel(CAM, 2.0),
@@ -47,7 +49,7 @@ def make_model(kind):
     }[kind]()
 
 
-KINDS = ["az", "azel", "radar", "acoustic_az", "acoustic_azel", "camera", "bbox", "position"]
+KINDS = ["az", "azel", "radar", "radar2d", "acoustic_az", "acoustic_azel", "camera", "bbox", "position"]
 finite = dict(allow_nan=False, allow_infinity=False)
 
 
@@ -96,7 +98,7 @@ def assert_spd_and_finite(x, P):
     np.linalg.cholesky(P)
 
 
-COMMON = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+COMMON = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @COMMON
@@ -122,7 +124,7 @@ def test_ukf_update_keeps_covariance_spd_and_state_finite(kind, x, P, data):
     assert np.all(np.isfinite(r.log_likelihood)) and np.all(r.nis >= 0)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(KINDS), x=geometry(), P=covariance(), dt=st.floats(0.0, 10.0), data=st.data())
 def test_imm_cycle_keeps_every_mode_spd_and_probabilities_valid(kind, x, P, dt, data):
     model = make_model(kind)
