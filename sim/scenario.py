@@ -41,8 +41,9 @@ import yaml
 from droneshield.core.formats import FormatError, site_from_dict
 from droneshield.core.types import Detection, Site, TruthState
 
+from .confusers import aircraft_plan, bird_plan
 from .environment import Environment
-from .intents import INTENT_CLASSES, PlanContext, aircraft_plan, bird_plan, make_plan
+from .intents import INTENT_CLASSES, PlanContext, make_plan
 from .kinematics import Trajectories, beaufort_gust_sigma_mps, integrate
 from .sensors import ObjectInfo, simulate_sensor
 from .swarms import COLLECTIVE_INTENTS, FORMATIONS, SwarmSpec, make_swarm

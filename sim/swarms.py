@@ -94,7 +94,8 @@ def formation_offsets(formation: str, n: int, spacing_m: float, rng: np.random.G
     elif formation == "wedge":
         rank = (k + 1) // 2
         side = np.where(k % 2 == 1, 1.0, -1.0)
-        off = np.stack([-rank * s, side * rank * s], axis=1)
+        # two arms at +-45 deg behind the leader, neighbours along an arm ``spacing_m`` apart
+        off = np.stack([-rank * s / np.sqrt(2), side * rank * s / np.sqrt(2)], axis=1)
     elif formation == "diamond":
         m = int(np.ceil(np.sqrt(n)))
         i, j = np.divmod(k, m)

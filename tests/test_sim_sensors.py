@@ -186,3 +186,50 @@ def test_adsb_reports_only_aircraft_with_gps_noise_of_half_a_metre():
     # sample variance of n normals: within 4 sigma of its chi-square spread
     assert abs(err.var() / 0.25 - 1.0) < 4 * np.sqrt(2.0 / n)
     assert dets[0].fields["icao24"] == "abc123" and dets[0].fields["callsign"] == "TEST1"
+
+
+def test_dropouts_silence_a_sensor_for_spells_and_the_rest_keeps_its_period():
+    s = Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=1.0, p_detect=1.0, scan_period_s=0.5,
+               extra={"phase_s": 0.0, "dropouts": {"rate_per_min": 2.0, "mean_s": 10.0}})
+    traj = _traj([[0.0, 300.0, 50.0]], np.zeros((1, 3)), 600.0)
+    dets = simulate_sensor(s, traj, _info(1), Environment(), 600.0, np.random.default_rng(10))
+    t = np.array([d.t for d in dets])
+    gaps = np.diff(t)
+    assert np.allclose(gaps[gaps < 0.75], 0.5)
+    # silent on average mean / (mean + 1 / rate) = 10 / 40 of the time: clearly some gaps, clearly not all
+    silent_share = 1.0 - t.size / 1201
+    assert 0.05 < silent_share < 0.5
+    assert gaps.max() > 5.0
+
+
+def test_acoustic_hears_less_and_scores_lower_in_urban_noise_and_birds_score_low():
+    s = Sensor("ac1", "acoustic", (0.0, 0.0, 0.0), sigma_az_deg=2.0, sigma_el_deg=2.0, p_detect=1.0,
+               max_range_m=1000.0, scan_period_s=0.2, extra={"phase_s": 0.0})
+    pts = np.array([[0.0, 300.0, 40.0], [200.0, 0.0, 30.0]])
+    traj = _traj(pts, np.zeros((2, 3)), 120.0)
+    info = _info(2)
+    info.kind[1] = "bird"
+    res = {}
+    for noise in ("rural", "urban"):
+        dets = simulate_sensor(s, traj, info, Environment(acoustic_noise=noise), 120.0, np.random.default_rng(11))
+        res[noise] = {k: np.array([d.fields["confidence"] for d in dets if d.truth_id == k]) for k in ("D0", "D1")}
+    # drone at 300 m: Pd(rural, r50 700 m) ~ 1, Pd(urban, r50 250 m) = 1 / (1 + e^2) ~ 0.12
+    n = 601
+    assert abs(res["rural"]["D0"].size - n) < 4 * np.sqrt(n * 0.02)
+    p_urban = 1.0 / (1.0 + np.exp((300.0 - 250.0) / 25.0))
+    assert abs(res["urban"]["D0"].size - n * p_urban) < 4 * np.sqrt(n * p_urban * (1 - p_urban))
+    assert res["rural"]["D0"].mean() > res["urban"]["D0"].mean() + 0.1
+    assert res["rural"]["D1"].mean() < 0.35 < res["rural"]["D0"].mean()  # no rotor harmonics
+
+
+def test_visual_confidence_and_detection_fall_at_night_and_in_fog():
+    cam = _camera()
+    traj = _traj([[0.0, 150.0, 5.0]], np.zeros((1, 3)), 60.0)
+    out = {}
+    for env in (Environment(), Environment(time_of_day="night"), Environment(weather="fog")):
+        dets = simulate_sensor(cam, traj, _info(1), env, 60.0, np.random.default_rng(12))
+        mine = [d for d in dets if d.truth_id == "D0"]
+        out[(env.time_of_day, env.weather)] = (len(mine), np.mean([d.fields["confidence"] for d in mine]))
+    day, night, fog = out[("day", "clear")], out[("night", "clear")], out[("day", "fog")]
+    assert night[0] < 0.7 * day[0] and fog[0] < 0.8 * day[0]
+    assert night[1] < day[1] - 0.2 and fog[1] < day[1] - 0.2

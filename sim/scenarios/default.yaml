@@ -16,7 +16,8 @@ site:
     - {id: rf1, type: rf, position: [0, 0, 5], sigma_az_deg: 2.0, sigma_el_deg: 4.0, p_detect: 0.9,
        clutter_per_scan: 0.2, max_range_m: 2000, scan_period_s: 0.5}
     - {id: rf2, type: rf, position: [700, -300, 5], sigma_az_deg: 2.5, p_detect: 0.85,
-       clutter_per_scan: 0.2, max_range_m: 2000, scan_period_s: 0.5}
+       clutter_per_scan: 0.2, max_range_m: 2000, scan_period_s: 0.5,
+       dropouts: {rate_per_min: 1.0, mean_s: 5.0}}
     - {id: ac1, type: acoustic, position: [150, 200, 2], sigma_az_deg: 3.0, sigma_el_deg: 5.0, p_detect: 0.9,
        clutter_per_scan: 0.3, max_range_m: 800, scan_period_s: 0.25, speed_of_sound_mps: 343}
     - {id: cam1, type: camera, position: [0, 0, 10], orientation_deg: {yaw: 30, pitch: 8, roll: 0},
