@@ -254,3 +254,14 @@ def test_acoustic_delay_model_tracks_a_fast_drone_that_the_no_delay_model_loses(
     assert lo_nis < nis_d < hi_nis, nis_d
     assert nees_p > 10 * hi_nees, nees_p  # the lag is a bias, not noise
     assert rmse_d < 0.25 * rmse_p, (rmse_d, rmse_p)
+
+
+def test_an_indefinite_innovation_covariance_is_repaired_and_the_update_stays_finite():
+    # A covariance with a negative eigenvalue (e.g. corrupted upstream) still
+    # yields a finite update with a factorable S; the loading is reported.
+    P = np.diag([100.0, 100.0, 100.0, 4.0, 4.0, 4.0])
+    P[0, 0] = -50.0
+    res = EKF().update(PositionModel(0.01), np.zeros((1, 6)), P[None], np.array([[1.0, 2.0, 3.0]]))
+    assert res.jitter[0] >= 50.0 - 1e-4
+    assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.log_likelihood))
+    np.linalg.cholesky(res.S)

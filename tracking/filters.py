@@ -111,6 +111,8 @@ def cholesky_with_jitter(A: np.ndarray, rel_floor: float = 1e-12):
                 break
             except np.linalg.LinAlgError:
                 j *= 10.0
+        else:  # unreachable for finite input: j has grown past every eigenvalue
+            L[i] = np.sqrt(j) * eye
         jitter[i] = j
     return L, jitter
 
