@@ -187,9 +187,14 @@ def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, du
     elif typ == "camera":
         cam = sensor.camera_model()
         uv, front = cam.project(pos)
-        inimg = front & cam.in_image(np.where(np.isfinite(uv), uv, -1.0))
-        depth = cam.to_camera(pos)[..., 2]
+        pc = cam.to_camera(pos)
+        depth = pc[..., 2]
         K = sensor.intrinsics
+        # field of view on undistorted rays too, so a strong distortion cannot fold far-off-axis points back in
+        with np.errstate(divide="ignore", invalid="ignore"):
+            in_fov = (np.abs(pc[..., 0] / depth) <= 1.1 * max(K.cx, K.width - K.cx) / K.fx) & \
+                     (np.abs(pc[..., 1] / depth) <= 1.1 * max(K.cy, K.height - K.cy) / K.fy)
+        inimg = front & in_fov & cam.in_image(np.where(np.isfinite(uv), uv, -1.0))
         w_px = K.fx * info.size_m[:, None] / np.maximum(depth, 1e-6)
         key = (env.time_of_day, env.weather)
         pd = sensor.p_detect * _VISUAL_PD[key] * (1.0 - OCCLUSION_P)
