@@ -337,3 +337,16 @@ def test_evaluate_cli_reports_a_bad_line_and_scores_the_rest(tmp_path, capsys):
     assert rc == 1
     assert "tracks.jsonl:6:" in cap.err
     assert json.loads(cap.out)["rmse_m"] == pytest.approx(4.0)
+
+
+def test_no_tracks_at_all_scores_every_truth_as_missed_and_stays_json():
+    import json
+
+    t = np.arange(0.0, 3.0, 1.0)
+    truth = _truth_line("a", t, [0, 0, 0], [1, 0, 0]) + _truth_line("b", t, [100, 0, 0], [1, 0, 0])
+    s = evaluate_tracks(truth, [], cutoff_m=C).summary()
+    assert s["gospa_missed"] == pytest.approx(2 * C * C / 2)
+    assert s["gospa_mean"] == pytest.approx(C)
+    assert s["mota"] == pytest.approx(0.0)
+    assert s["rmse_m"] is None and s["nees_interval_95"] == [None, None]
+    json.dumps(s, allow_nan=False)

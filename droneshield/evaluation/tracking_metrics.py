@@ -362,7 +362,16 @@ class TrackingScores:
             "cutoff_m": self.cutoff_m,
             "match_threshold_m": self.match_threshold_m,
         }
-        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in out.items()}
+        return {k: _finite_or_none(v) for k, v in out.items()}
+
+
+def _finite_or_none(v):
+    """JSON-ready: NaN/inf (also inside lists) become None."""
+    if isinstance(v, (list, tuple)):
+        return [_finite_or_none(x) for x in v]
+    if isinstance(v, float) and not np.isfinite(v):
+        return None
+    return v
 
 
 def _mean(a) -> float:
