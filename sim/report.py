@@ -32,7 +32,7 @@ def _gusts(seed, cls_i, n, k):
     return np.stack([np.random.default_rng([seed, 100 + cls_i, i]).standard_normal((k, 3)) for i in range(n)])
 
 
-def _single_class(intent, cls_i, n, seed, beaufort):
+def _single_class(intent, cls_i, n, seed, beaufort, sample_s):
     ctx = PlanContext()
     plans, durations, targets = [], [], []
     for i in range(n):
@@ -49,12 +49,13 @@ def _single_class(intent, cls_i, n, seed, beaufort):
     for i in range(n):
         m = traj.alive[i] & (traj.t_s <= durations[i] + 1e-9)
         tgt_xy = (0.0, 0.0) if targets[i] is not None else None
-        st = trajectory_stats(traj.t_s[m], traj.position[i, m], traj.velocity[i, m], target_xy_m=tgt_xy)
+        st = trajectory_stats(traj.t_s[m], traj.position[i, m], traj.velocity[i, m], target_xy_m=tgt_xy,
+                              sample_s=sample_s)
         rows.append(st)
     return rows
 
 
-def _swarm_class(cls_i, n, seed, beaufort):
+def _swarm_class(cls_i, n, seed, beaufort, sample_s):
     ctx = PlanContext(asset_ids=("A1", "A2"), asset_positions=((0.0, 0.0, 0.0), (600.0, -400.0, 0.0)))
     plans, groups, durations = [], [], []
     s = 0
@@ -84,20 +85,21 @@ def _swarm_class(cls_i, n, seed, beaufort):
     rows = []
     for i in range(n):  # the first n members
         m = traj.alive[i] & (traj.t_s <= durations[i] + 1e-9)
-        st = trajectory_stats(traj.t_s[m], traj.position[i, m], traj.velocity[i, m])
+        st = trajectory_stats(traj.t_s[m], traj.position[i, m], traj.velocity[i, m], sample_s=sample_s)
         rows.append(type(st)(**{**st.as_dict(), "heading_sync_deg": float(sync[i])}))
     return rows
 
 
-def kinematics_report(n: int = 200, seed: int = 0, beaufort: float = 3.0) -> dict[str, dict]:
+def kinematics_report(n: int = 200, seed: int = 0, beaufort: float = 3.0, sample_s: float = 1.0) -> dict[str, dict]:
     """Per class: the median and 5-95 % band of each statistic, the Table B-I range,
-    the share of trajectories inside each range and inside all of them."""
+    the share of trajectories inside each range and inside all of them. ``sample_s``
+    is the spacing (s) at which path length and heading rate are taken (see :mod:`.stats`)."""
     if n < 1:
         raise ValueError("--n must be at least 1")
     out: dict[str, dict] = {}
     for cls_i, intent in enumerate(INTENT_CLASSES):
-        rows = _swarm_class(cls_i, n, seed, beaufort) if intent == "SWARM_COORDINATION" else \
-            _single_class(intent, cls_i, n, seed, beaufort)
+        rows = _swarm_class(cls_i, n, seed, beaufort, sample_s) if intent == "SWARM_COORDINATION" else \
+            _single_class(intent, cls_i, n, seed, beaufort, sample_s)
         checks = [inside_ranges(intent, r) for r in rows]
         stats: dict[str, dict] = {}
         fields = ["speed_mps", "alt_min_m", "alt_max_m", "linearity", "hover_ratio", "heading_var_dps"]

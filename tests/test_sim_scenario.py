@@ -162,3 +162,14 @@ def test_report_kinematics_command_prints_json():
     doc = json.loads(r.stdout)
     assert doc["n"] == 3 and set(doc["classes"]) >= {"ATTACK_VECTOR", "SWARM_COORDINATION"}
     assert "inside_all_pct" in doc["classes"]["CIVILIAN_DELIVERY"]
+
+
+def test_site_errors_inside_a_scenario_name_the_sensor_field(tmp_path):
+    path = _write(tmp_path, "site:\n  assets: [{id: A1, position: [0, 0, 0], radius_m: 100}]\n  sensors:\n"
+                  "    - {id: rf1, type: rf, position: [0, 0, 5], p_detect: 1.5}\n"
+                  "    - {id: rf1, type: radar, position: [0, 0]}\n")
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    msg = str(err.value)
+    assert "site.sensors[0].sigma_az_deg" in msg and "site.sensors[0].p_detect" in msg
+    assert "site.sensors[1].position" in msg and "duplicate id 'rf1'" in msg
