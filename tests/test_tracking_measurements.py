@@ -264,6 +264,10 @@ def test_factory_errors_name_the_sensor_detection_and_field():
     s = site_sensors()
     with pytest.raises(ValueError, match=r"detection 7 from sensor 'rad' \(radar\) lacks range_m"):
         measurement_for(s["radar"], [Detection(1.0, "rad", 7, az_deg=1.0, el_deg=1.0)])
+    with pytest.raises(ValueError, match=r"detection 4 from sensor 'rf1': az_deg must be finite, got nan"):
+        measurement_for(s["rf"], [Detection(1.0, "rf1", 3, az_deg=1.0), Detection(1.0, "rf1", 4, az_deg=float("nan"))])
+    with pytest.raises(ValueError, match=r"sensor 'rf1', detection 5: sigma_az_deg must be finite and > 0, got -1.0"):
+        measurement_for(s["rf"], [Detection(1.0, "rf1", 5, az_deg=1.0, sigma_az_deg=-1.0)])
     with pytest.raises(ValueError, match="lacks bbox"):
         measurement_for(s["cam"], [Detection(1.0, "cam1", 3)])
     with pytest.raises(ValueError, match=r"detections \[1\] lack el_deg"):

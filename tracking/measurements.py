@@ -121,13 +121,20 @@ def _rows(a, width: Optional[int] = None, name: str = "value") -> np.ndarray:
         if arr.ndim != 2 or arr.shape[1] != width:
             raise ValueError(f"{name} must have shape (n, {width}) or ({width},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr}")
+        raise ValueError(f"{name} must be finite, got {_offenders(~np.isfinite(arr), arr)}")
     return arr
+
+
+def _offenders(bad: np.ndarray, arr: np.ndarray, limit: int = 5) -> str:
+    """'row i: value' for the first few offending rows (messages stay short for big batches)."""
+    rows = np.flatnonzero(bad.reshape(bad.shape[0], -1).any(axis=1))
+    shown = ", ".join(f"row {i}: {arr[i].tolist()}" for i in rows[:limit])
+    return shown + (f" (and {len(rows) - limit} more rows)" if len(rows) > limit else "")
 
 
 def _positive(arr: np.ndarray, name: str) -> np.ndarray:
     if np.any(arr <= 0):
-        raise ValueError(f"{name} must be > 0, got {arr}")
+        raise ValueError(f"{name} must be > 0, got {_offenders(arr <= 0, arr)}")
     return arr
 
 
@@ -615,7 +622,10 @@ def _sigma_column(sensor: Sensor, detections: Sequence[Detection], field: str) -
         v = default if v is None else v
         if v is None:
             raise ValueError(f"sensor {sensor.id!r}: {field} is set neither on the sensor nor on detection {det.id!r}")
-        out.append(float(v))
+        v = float(v)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"sensor {sensor.id!r}, detection {det.id!r}: {field} must be finite and > 0, got {v!r}")
+        out.append(v)
     return np.array(out)
 
 
@@ -625,7 +635,10 @@ def _value_column(sensor: Sensor, detections: Sequence[Detection], field: str) -
         v = getattr(det, field)
         if v is None:
             raise ValueError(f"detection {det.id!r} from sensor {sensor.id!r} ({sensor.type}) lacks {field}")
-        out.append(float(v))
+        v = float(v)
+        if not np.isfinite(v):
+            raise ValueError(f"detection {det.id!r} from sensor {sensor.id!r}: {field} must be finite, got {v!r}")
+        out.append(v)
     return np.array(out)
 
 
