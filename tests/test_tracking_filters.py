@@ -11,7 +11,7 @@ from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter, MerweScaledSigma
 from scipy.stats import binom, chi2
 
 from droneshield.tracking.filters import EKF, UKF, cholesky_with_jitter, filter_from_config
-from droneshield.tracking.measurements import AcousticAzElModel, AzElModel, AzElRangeModel, PositionModel
+from droneshield.tracking.measurements import AcousticAzElModel, AzElModel, AzElRangeModel, AzimuthModel, PositionModel
 from droneshield.tracking.motion import ConstantAcceleration, ConstantVelocity
 
 
@@ -265,3 +265,69 @@ def test_an_indefinite_innovation_covariance_is_repaired_and_the_update_stays_fi
     assert res.jitter[0] >= 50.0 - 1e-4
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.log_likelihood))
     np.linalg.cholesky(res.S)
+
+
+@pytest.mark.parametrize("filt", [EKF(), UKF()], ids=["ekf", "ukf"])
+def test_passive_only_filtering_is_consistent_with_true_sound_propagation(filt):
+    # Three RF azimuth-only sensors and two acoustic az/el arrays, no range. The
+    # drone's path has white-noise acceleration; the acoustic DOA is computed from
+    # where the drone really was when the sound left it (fixed point on the true
+    # path), so the delay model's constant-velocity assumption is itself tested.
+    c, n_runs, n_steps, dt, q, h = 343.0, 60, 40, 1.0, 0.3, 0.05
+    rng = np.random.default_rng(21)
+    cv = ConstantVelocity(q)
+    F, Q = cv.transition(np.array([h]))[0], cv.process_noise(np.array([h]))[0]
+    t0 = -10.0  # start early so that sound emitted before t = 0 exists
+    n_fine = int(round((n_steps * dt - t0) / h)) + 1
+    X = np.empty((n_fine, n_runs, 6))
+    X[0] = np.array([-300.0, 900.0, 80.0, 12.0, -6.0, 0.3])
+    Lq = np.linalg.cholesky(Q)
+    for k in range(1, n_fine):
+        X[k] = X[k - 1] @ F.T + rng.normal(size=(n_runs, 6)) @ Lq.T
+    runs = np.arange(n_runs)
+
+    def pos_at(t):  # (n_runs,) times -> true positions, linear between fine samples
+        f = (t - t0) / h
+        i = np.clip(np.floor(f).astype(int), 0, n_fine - 2)
+        a = (f - i)[:, None]
+        return X[i, runs, :3] * (1 - a) + X[i + 1, runs, :3] * a
+
+    def state_at(t):
+        return X[int(round((t - t0) / h))]
+
+    def angles(d):
+        return np.stack(
+            [np.arctan2(d[:, 0], d[:, 1]) % (2 * np.pi), np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))], -1
+        )
+
+    rf = [np.array([0.0, 0.0, 2.0]), np.array([1200.0, 300.0, 2.0]), np.array([400.0, 1500.0, 2.0])]
+    acoustic = [np.array([200.0, 400.0, 1.5]), np.array([-500.0, 1200.0, 1.5])]
+    sig_rf, sig_ac = 2.0, 3.0
+    P0 = np.diag([60.0, 60.0, 30.0, 4.0, 4.0, 1.0]) ** 2
+    x = state_at(0.0) + rng.normal(size=(n_runs, 6)) @ np.linalg.cholesky(P0).T
+    P = np.broadcast_to(P0, (n_runs, 6, 6)).copy()
+    nees, nis = [], []
+    for k in range(1, n_steps + 1):
+        t = k * dt
+        x, P = filt.predict(cv, x, P, np.full(n_runs, dt))
+        nis_k = 0.0
+        for s in rf:
+            z = angles(pos_at(np.full(n_runs, t)) - s)[:, :1] + rng.normal(size=(n_runs, 1)) * np.radians(sig_rf)
+            r = filt.update(AzimuthModel(s, sig_rf), x, P, z)
+            x, P, nis_k = r.x, r.P, nis_k + r.nis
+        for s in acoustic:
+            tau = np.zeros(n_runs)
+            for _ in range(50):
+                tau = np.linalg.norm(pos_at(t - tau) - s, axis=1) / c
+            z = angles(pos_at(t - tau) - s) + rng.normal(size=(n_runs, 2)) * np.radians(sig_ac)
+            r = filt.update(AcousticAzElModel(s, sig_ac, sig_ac, c), x, P, z)
+            x, P, nis_k = r.x, r.P, nis_k + r.nis
+        e = state_at(t) - x
+        nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]))
+        nis.append(nis_k)
+    mean_nees, mean_nis = np.mean(nees, axis=1), np.mean(nis, axis=1)
+    lo, hi = chi2_mean_interval(6, n_runs)
+    lo_z, hi_z = chi2_mean_interval(3 * 1 + 2 * 2, n_runs)
+    allowed = binom.ppf(0.999, n_steps, 0.05)
+    assert np.sum((mean_nees < lo) | (mean_nees > hi)) <= allowed, mean_nees.round(2)
+    assert np.sum((mean_nis < lo_z) | (mean_nis > hi_z)) <= allowed, mean_nis.round(2)
