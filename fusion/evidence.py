@@ -12,12 +12,16 @@ Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
 * ``e_m``: detections *expected* from the sensors of that type that covered the
   track: :math:`e_m = \\sum_s P_{d,s} \\, \\tau_s / T_{scan,s}`, with
   :math:`\\tau_s` the time (s) the track spent inside sensor s's coverage
-  (range <= ``max_range_m``; for a camera also inside the image) during the
-  window, evaluated on the snapshot times;
+  during the window, evaluated on the snapshot times and weighted by the
+  fraction of P_d that applies there: range <= ``max_range_m``; a camera also
+  needs the track inside its image and near enough for a small drone
+  (0.35 m) to span 2 px; an acoustic array's P_d falls off logistically with
+  range (50 % at ``extra["r50_m"]``, default half the max range);
 * hit rate :math:`h_m = \\min(1, n_m / e_m)`;
 * per-detection drone likeness ``q``: the detection ``confidence``, except for a
   camera class naming a non-drone (``bird``, ``aircraft``, ...) where it is
-  ``1 - confidence``;
+  ``(1 - confidence) / 2`` (the mass the classifier left over, shared between
+  "drone" and the other classes);
 * :math:`E_m = \\bar q_m \\, h_m`.
 
 **Missing, not zero.** E_m is ``None`` (missing) when no sensor of that type
@@ -58,6 +62,7 @@ from typing import Any
 
 import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
+from droneshield.tracking.measurements import DRONE_SIZE_M
 
 __all__ = [
     "DRONE_CLASSES",
@@ -76,7 +81,7 @@ SENSOR_TYPE_MODALITY = {v: k for k, v in MODALITY_SENSOR_TYPE.items()}
 
 #: Camera classes that mean "a drone" (confidence read as drone likeness).
 DRONE_CLASSES = frozenset({"drone", "uav", "quadcopter", "multirotor", "fixed-wing", "fixed_wing", "hexacopter"})
-#: Camera classes that name something else (drone likeness = 1 - confidence).
+#: Camera classes that name something else (drone likeness = (1 - confidence) / 2).
 NON_DRONE_CLASSES = frozenset({"bird", "aircraft", "airplane", "plane", "helicopter", "balloon", "clutter", "person"})
 
 
@@ -86,12 +91,15 @@ class EvidenceConfig:
 
     window_s: float = 10.0
     min_expected: float = 1.0
+    hit_rate_exponent: float = 1.0
     rf_silence_is_missing: bool = True
     proximity_scale_m: float = 300.0
     closing_speed_scale_mps: float = 15.0
     time_to_asset_scale_s: float = 60.0
     context_part_weights: tuple[float, float, float] = (0.45, 0.35, 0.20)  # proximity, approach, night
     night_hours: tuple[float, float] = (19.0, 6.0)  # [start, end) local hours, wrapping midnight
+    camera_min_px: float = 2.0
+    camera_reference_size_m: float | None = None
     adsb_gate_m: float = 150.0
     adsb_velocity_gate_mps: float = 25.0
 
@@ -192,21 +200,45 @@ def context_score(
     return float(min(1.0, max(0.0, num / den)))
 
 
-def _covers(sensor, pos: np.ndarray) -> np.ndarray:
-    """Boolean (m,) whether sensor geometrically covers ENU points ``pos`` (m, 3)."""
+def _detect_weight(sensor, pos: np.ndarray, config: EvidenceConfig, camera=None) -> np.ndarray:
+    """Fraction (m,) of the sensor's nominal P_d that applies at ENU points ``pos`` (m, 3).
+
+    0 outside coverage: beyond ``max_range_m``; for a camera also outside the image or
+    too far for a drone of the reference size (``camera_reference_size_m``, default the
+    smallest class of :data:`~droneshield.tracking.measurements.DRONE_SIZE_M`) to span
+    ``camera_min_px`` pixels. Acoustic arrays fall off logistically with range, 50 %
+    at ``sensor.extra["r50_m"]`` (default half of ``max_range_m``), width 0.1 r50.
+    ``camera``: the sensor's posed :class:`~droneshield.core.camera.CameraModel` (cached by callers).
+    """
     rel = pos - sensor.position_array
-    ok = np.linalg.norm(rel, axis=1) <= sensor.max_range_m
+    rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+    w = (rng_m <= sensor.max_range_m).astype(float)
     if sensor.type == "camera" and sensor.intrinsics is not None and sensor.orientation is not None:
-        uv, in_front = sensor.camera_model().project(pos)
-        ok &= in_front & sensor.camera_model().in_image(np.nan_to_num(uv, nan=-1.0))
-    return ok
+        cam = camera if camera is not None else sensor.camera_model()
+        uv, in_front = cam.project(pos)
+        depth = cam.to_camera(pos)[:, 2]
+        size_px = sensor.intrinsics.fx * _reference_size_m(config) / np.maximum(depth, 1e-6)
+        w *= in_front & cam.in_image(np.where(np.isfinite(uv), uv, -1.0)) & (size_px >= config.camera_min_px)
+    elif sensor.type == "acoustic":
+        r50 = float(sensor.extra.get("r50_m", 0.5 * sensor.max_range_m))
+        with np.errstate(over="ignore"):
+            w *= 1.0 / (1.0 + np.exp((rng_m - r50) / (0.1 * r50)))
+    return w
+
+
+def _reference_size_m(config: EvidenceConfig) -> float:
+    if config.camera_reference_size_m is not None:
+        return float(config.camera_reference_size_m)
+    return float(min(DRONE_SIZE_M.values()))
 
 
 def _drone_likeness(det: Detection) -> float:
     c = float(det.confidence)
     cls = (det.cls or "").strip().lower()
     if cls in NON_DRONE_CLASSES:
-        return 1.0 - c
+        # The top-1 class is not a drone: the remaining mass 1 - c is shared between
+        # "drone" and the other non-drone classes; take half of it.
+        return 0.5 * (1.0 - c)
     return c
 
 
@@ -229,6 +261,10 @@ class EvidenceBuilder:
         self._sensors = site.sensors_by_id()
         self._det: dict[str, Detection] = {}
         self._adsb: list = []  # (t, icao24, enu position)
+        # Sensing sensors grouped by modality, with their cameras built once.
+        self._mod_sensors = {m: [x for x in site.sensors if x.type == st] for m, st in MODALITY_SENSOR_TYPE.items()}
+        self._cams = {x.id: x.camera_model() for x in site.sensors
+                      if x.type == "camera" and x.intrinsics is not None and x.orientation is not None}
         self._windows: dict[Any, _TrackWindow] = {}
         self._origin = None
         if site.origin is not None:
@@ -249,6 +285,8 @@ class EvidenceBuilder:
                     self._adsb.append((float(d.t), d.icao24 or d.callsign or str(d.id), p))
         self._adsb.sort(key=lambda r: r[0])
         self._adsb_t = np.array([r[0] for r in self._adsb])
+        self._adsb_p = np.array([r[2] for r in self._adsb]).reshape(-1, 3)
+        self._adsb_key = np.array([r[1] for r in self._adsb], dtype=object)
 
     def _adsb_position(self, d: Detection) -> np.ndarray | None:
         if d.position is not None:
@@ -270,51 +308,55 @@ class EvidenceBuilder:
         t = float(snap.t)
         pos = np.asarray(snap.position, float)
         vel = np.asarray(snap.velocity, float)
-        win.snaps.append((t, pos, vel, tuple(str(i) for i in snap.detections)))
+        # Coverage weight of every sensing sensor at this snapshot, computed once per snapshot.
+        cover = {m: np.array([_detect_weight(x, pos[None, :], cfg, self._cams.get(x.id))[0] for x in ss])
+                 for m, ss in self._mod_sensors.items()}
+        win.snaps.append((t, pos, vel, tuple(str(i) for i in snap.detections), cover))
         while win.snaps and win.snaps[0][0] < t - cfg.window_s:
             win.snaps.popleft()
 
-        times = np.array([s[0] for s in win.snaps])
-        positions = np.stack([s[1] for s in win.snaps])
+        times = np.array([x[0] for x in win.snaps])
         # Time each snapshot stands for: the interval since the previous one (first: 0).
         dt = np.diff(times, prepend=times[0])
 
-        ids = {i for s in win.snaps for i in s[3]}
-        dets = [self._det[i] for i in ids if i in self._det]
         by_mod: dict[str, list] = {m: [] for m in MODALITY_SENSOR_TYPE}
         used_adsb = False
-        for d in dets:
-            s = self._sensors.get(d.sensor)
-            if s is None:
-                continue
-            if s.type == "adsb":
-                used_adsb = True
-            m = SENSOR_TYPE_MODALITY.get(s.type)
-            if m is not None:
-                by_mod[m].append(d)
+        seen: set = set()
+        for x in win.snaps:
+            for i in x[3]:
+                if i in seen:
+                    continue
+                seen.add(i)
+                d = self._det.get(i)
+                sensor = None if d is None else self._sensors.get(d.sensor)
+                if sensor is None:
+                    continue
+                if sensor.type == "adsb":
+                    used_adsb = True
+                m = SENSOR_TYPE_MODALITY.get(sensor.type)
+                if m is not None:
+                    by_mod[m].append(d)
 
         night = site_is_night(self.site, t, cfg.night_hours)
         values: dict[str, float | None] = {}
         missing: dict[str, str] = {}
         counts: dict[str, tuple[int, float]] = {}
-        for m, stype in MODALITY_SENSOR_TYPE.items():
-            expected = 0.0
-            blind = 0
-            n_sensors = 0
-            for s in self.site.sensors:
-                if s.type != stype:
-                    continue
-                n_sensors += 1
-                cov = _covers(s, positions)
-                if stype == "camera" and night and not (s.extra.get("night_vision") or s.extra.get("thermal")):
-                    blind += int(np.any(cov))
-                expected += s.p_detect * float(np.sum(dt[cov])) / max(s.scan_period_s, 1e-9)
+        for m, sensors in self._mod_sensors.items():
             received = by_mod[m]
+            if sensors:
+                w = np.array([x[4][m] for x in win.snaps])  # (k, n_sensors)
+                pd = np.array([x.p_detect / max(x.scan_period_s, 1e-9) for x in sensors])
+                expected = float(dt @ w @ pd)
+                camera_night = m == "visual" and bool(night) and any(
+                    not (x.extra.get("night_vision") or x.extra.get("thermal")) for x in sensors)
+                covered = bool(np.any(w > 0))
+            else:
+                expected, camera_night, covered = 0.0, False, False
             counts[m] = (len(received), expected)
             if not received:
-                if n_sensors == 0:
+                if not sensors:
                     missing[m] = "no sensor of this type"
-                elif blind > 0:
+                elif camera_night and covered:
                     missing[m] = "night: camera silence is not evidence"
                 elif expected < cfg.min_expected:
                     missing[m] = "not in coverage"
@@ -327,7 +369,7 @@ class EvidenceBuilder:
                 continue
             q = float(np.mean([_drone_likeness(d) for d in received]))
             h = 1.0 if expected <= len(received) else len(received) / expected
-            values[m] = float(min(1.0, max(0.0, q * h)))
+            values[m] = float(min(1.0, max(0.0, q * h**cfg.hit_rate_exponent)))
 
         cooperative = used_adsb or self._adsb_match(t, pos, vel)
         if cooperative:
@@ -355,18 +397,19 @@ class EvidenceBuilder:
         lo, hi = np.searchsorted(self._adsb_t, [t - cfg.window_s, t + 1e-9])
         if hi <= lo:
             return False
-        near: dict[str, list] = {}
-        for tr, key, p in self._adsb[lo:hi]:
-            pred = pos + vel * (tr - t)
-            if np.linalg.norm(p - pred) <= cfg.adsb_gate_m:
-                near.setdefault(key, []).append((tr, p))
-        for reports in near.values():
-            if len(reports) < 2:
+        tr = self._adsb_t[lo:hi]
+        pred = pos + np.outer(tr - t, vel)
+        d = self._adsb_p[lo:hi] - pred
+        near = np.einsum("ij,ij->i", d, d) <= cfg.adsb_gate_m**2
+        if not near.any():
+            return False
+        keys = self._adsb_key[lo:hi][near]
+        tn, pn = tr[near], self._adsb_p[lo:hi][near]
+        for key in set(keys):
+            k = keys == key
+            if k.sum() < 2 or tn[k][-1] - tn[k][0] <= 1e-6:
                 return True
-            (t0, p0), (t1, p1) = reports[0], reports[-1]
-            if t1 - t0 <= 1e-6:
-                return True
-            v_report = (p1 - p0) / (t1 - t0)
+            v_report = (pn[k][-1] - pn[k][0]) / (tn[k][-1] - tn[k][0])
             if np.linalg.norm(v_report - vel) <= cfg.adsb_velocity_gate_mps:
                 return True
         return False

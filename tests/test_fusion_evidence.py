@@ -86,17 +86,23 @@ def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_missing
     snaps, dets = _flight((0, 1000, 60), (0, -8, 0), dets_per_step=[_cam(0.9, "bird")])
     b = EvidenceBuilder(site, dets)
     ev = [b.update(s) for s in snaps][-1]
-    assert ev.visual == pytest.approx(0.1)
+    assert ev.visual == pytest.approx(0.5 * (1 - 0.9))  # half the mass a "bird" label leaves over
     assert ev.rf is None and "FHSS" in ev.missing["rf"]
 
 
 def test_silent_camera_is_missing_at_night_and_zero_evidence_by_day():
-    snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_rf(0.9)])
+    # 160 m out: a 0.35 m drone spans 1000 * 0.35 / 160 = 2.2 px >= 2 px, so the camera could resolve it.
+    snaps, dets = _flight((0, 160, 14), (0, -1, 0), dets_per_step=[_rf(0.9)])
     b_night, b_day = EvidenceBuilder(_site(time_of_day_h=23.0), dets), EvidenceBuilder(_site(time_of_day_h=12.0), dets)
     night = [b_night.update(s) for s in snaps][-1]
     day = [b_day.update(s) for s in snaps][-1]
     assert night.visual is None and night.missing["visual"].startswith("night")
     assert day.visual == 0.0
+    # 1 km out the same camera cannot resolve a small drone: its silence is "not in coverage".
+    snaps_far, _ = _flight((0, 1000, 100), (0, -10, 0))
+    b_far = EvidenceBuilder(_site(time_of_day_h=12.0), dets)
+    far = [b_far.update(s) for s in snaps_far][-1]
+    assert far.visual is None and far.missing["visual"] == "not in coverage"
 
 
 def test_context_rises_with_proximity_and_closing_speed():

@@ -137,30 +137,36 @@ def track_evidence(assessments: Iterable) -> tuple[list[Any], np.ndarray, np.nda
 
 
 def label_tracks(tracks: Iterable, detections: Iterable, truth: Iterable) -> dict[Any, tuple[str | None, str | None, str | None]]:
-    """Track id -> (truth id, kind, intent) by majority ``truth_id`` of the detections each track used.
+    """Track id -> (truth id, kind, intent) from the ``truth_id`` of the detections each track used.
 
     ``truth_id`` is read from each detection's ``extra`` (the simulator writes it for
-    evaluation only). A track whose detections have no majority truth object is clutter:
-    (None, "clutter", None).
+    evaluation only; absent = clutter). The track's *kind* is the kind (drone,
+    bird, aircraft, or clutter) that produced the plurality of its detections, so
+    a track that hops between members of a swarm is still a drone track; its
+    truth object is the object of that kind that produced most of them (its
+    intent labels the threat task). A clutter plurality -> (None, "clutter", None).
     """
     det_truth = {str(d.id): d.extra.get("truth_id") for d in detections}
     info: dict[str, tuple[str | None, str | None]] = {}
     for s in truth:
-        if s.id not in info or (info[s.id][0] is None and s.kind) or (info[s.id][1] is None and s.intent):
-            info[s.id] = (s.kind or (info.get(s.id, (None, None))[0]), s.intent or (info.get(s.id, (None, None))[1]))
+        kind0, intent0 = info.get(s.id, (None, None))
+        info[s.id] = (s.kind or kind0, s.intent or intent0)
     votes: dict[Any, Counter] = defaultdict(Counter)
     for snap in tracks:
         for i in snap.detections:
-            votes[snap.track][det_truth.get(str(i))] += 1
+            tid = det_truth.get(str(i))
+            votes[snap.track][None if tid is None else str(tid)] += 1
     out = {}
     for track, c in votes.items():
-        total = sum(c.values())
-        tid, n = c.most_common(1)[0]
-        if tid is None or n * 2 <= total:
+        by_kind: Counter = Counter()
+        for tid, n in c.items():
+            by_kind["clutter" if tid is None else (info.get(tid, (None, None))[0] or "unknown")] += n
+        kind = max(sorted(by_kind), key=lambda k: (by_kind[k], k == "clutter"))
+        if kind == "clutter":
             out[track] = (None, "clutter", None)
-        else:
-            kind, intent = info.get(str(tid), (None, None))
-            out[track] = (str(tid), kind, intent)
+            continue
+        tid = max(sorted(t for t in c if t is not None and info.get(t, (None, None))[0] == kind), key=lambda t: c[t])
+        out[track] = (tid, kind, info.get(tid, (None, None))[1])
     return out
 
 
