@@ -105,7 +105,8 @@ class ImmUpdateResult:
 def combine_modes(x: np.ndarray, P: np.ndarray, mu: np.ndarray):
     """Moment-matched Gaussian of a mixture: ``x`` (n, M, d), ``P`` (n, M, d, d), weights ``mu`` (n, M).
 
-    Returns the mean (n, d) and covariance (n, d, d), symmetrised.
+    Units are those of ``x`` (ENU m, m/s for states; measurement units for
+    innovations). Returns the mean (n, d) and covariance (n, d, d), symmetrised.
     """
     xc = (mu[:, None, :] @ x)[:, 0, :]
     dx = x - xc[:, None, :]

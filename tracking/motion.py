@@ -71,7 +71,8 @@ def _as_dt(dt_s) -> np.ndarray:
 def linear_predict(F: np.ndarray, Q: np.ndarray, x: np.ndarray, P: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """Kalman prediction ``x' = F x``, ``P' = F P F^T + Q`` for stacks of tracks.
 
-    ``F``, ``Q``, ``P``: (n, d, d); ``x``: (n, d). The result is symmetrised.
+    ``F``, ``Q``, ``P``: (n, d, d); ``x``: (n, d) in the state's units (ENU m,
+    m/s, m/s^2). The result is symmetrised.
     """
     x_new = (F @ x[..., None])[..., 0]
     P_new = F @ P @ np.swapaxes(F, -1, -2) + Q
