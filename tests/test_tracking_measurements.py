@@ -260,6 +260,18 @@ def test_factory_builds_each_sensor_type_with_per_detection_sigma_overrides():
     assert model.R()[0, 0, 0] == pytest.approx(225.0)
 
 
+def test_factory_uses_elevation_only_when_the_sensor_and_every_detection_have_it():
+    rf_el = Sensor("rf2", "rf", (0.0, 0.0, 2.0), sigma_az_deg=2.0, sigma_el_deg=3.0)
+    model, z = measurement_for(rf_el, [Detection(1.0, "rf2", 0, az_deg=10.0, el_deg=4.0)])
+    assert isinstance(model, AzElModel) and z.shape == (1, 2)
+    model, z = measurement_for(rf_el, [Detection(1.0, "rf2", 0, az_deg=10.0)])
+    assert isinstance(model, AzimuthModel) and z.shape == (1, 1)
+    radar_2d = Sensor("r2d", "radar", (0.0, 0.0, 5.0), sigma_az_deg=0.5, sigma_range_m=3.0)
+    model, z = measurement_for(radar_2d, [Detection(1.0, "r2d", 0, az_deg=90.0, range_m=700.0)])
+    assert isinstance(model, AzRangeModel)
+    np.testing.assert_allclose(z, [[np.pi / 2, 700.0]])
+
+
 def test_factory_errors_name_the_sensor_detection_and_field():
     s = site_sensors()
     with pytest.raises(ValueError, match=r"detection 7 from sensor 'rad' \(radar\) lacks range_m"):

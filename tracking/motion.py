@@ -32,6 +32,7 @@ __all__ = [
     "NearHover",
     "ModeSet",
     "default_mode_set",
+    "linear_predict",
     "motion_model_from_config",
     "MOTION_MODELS",
 ]
