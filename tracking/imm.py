@@ -108,10 +108,11 @@ def combine_modes(x: np.ndarray, P: np.ndarray, mu: np.ndarray):
     Units are those of ``x`` (ENU m, m/s for states; measurement units for
     innovations). Returns the mean (n, d) and covariance (n, d, d), symmetrised.
     """
+    n, M, d = x.shape
     xc = (mu[:, None, :] @ x)[:, 0, :]
     dx = x - xc[:, None, :]
-    spread = dx[..., :, None] * dx[..., None, :]
-    Pc = np.sum(mu[:, :, None, None] * (P + spread), axis=1)
+    # sum_j mu_j P_j + sum_j mu_j dx_j dx_j^T, both as batched matrix products.
+    Pc = (mu[:, None, :] @ P.reshape(n, M, d * d)).reshape(n, d, d) + np.swapaxes(dx * mu[:, :, None], 1, 2) @ dx
     return xc, 0.5 * (Pc + np.swapaxes(Pc, -1, -2))
 
 
