@@ -350,3 +350,11 @@ def test_no_tracks_at_all_scores_every_truth_as_missed_and_stays_json():
     assert s["mota"] == pytest.approx(0.0)
     assert s["rmse_m"] is None and s["nees_interval_95"] == [None, None]
     json.dumps(s, allow_nan=False)
+
+
+def test_acoustic_array_bounds_a_static_point_like_an_azel_sensor():
+    # a hovering drone: the sound left the same point, so the delay model's Jacobian equals az/el's
+    ac = Sensor(id="a", type="acoustic", position=(0, 0, 2), sigma_az_deg=2.0, sigma_el_deg=3.0, max_range_m=2000)
+    rf = Sensor(id="r", type="rf", position=(0, 0, 2), sigma_az_deg=2.0, sigma_el_deg=3.0, max_range_m=2000)
+    p = [[300.0, 400.0, 80.0]]
+    assert position_jacobian(ac, p) == pytest.approx(position_jacobian(rf, p), rel=1e-9, abs=1e-15)
