@@ -30,6 +30,7 @@ The equations are in ``docs/tracking_models.md``.
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any, Optional, Protocol, Sequence, Tuple, runtime_checkable
 
 import numpy as np
@@ -615,31 +616,38 @@ class BBoxSizeModel(_RowModel):
 
 
 def _sigma_column(sensor: Sensor, detections: Sequence[Detection], field: str) -> np.ndarray:
+    """Per-detection sigma (the detection's override, else the sensor's), validated in one pass."""
     default = getattr(sensor, field)
-    out = []
-    for det in detections:
-        v = getattr(det, field)
-        v = default if v is None else v
-        if v is None:
+    raw = [getattr(det, field) for det in detections]
+    if default is not None and all(v is None for v in raw):
+        if not (math.isfinite(float(default)) and float(default) > 0):
+            raise ValueError(f"sensor {sensor.id!r}: {field} must be finite and > 0, got {default!r}")
+        return np.full(len(raw), float(default))
+    out = np.array([np.nan if v is None and default is None else float(default if v is None else v) for v in raw])
+    bad = ~(out > 0) | ~np.isfinite(out)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        det = detections[i]
+        if raw[i] is None and default is None:
             raise ValueError(f"sensor {sensor.id!r}: {field} is set neither on the sensor nor on detection {det.id!r}")
-        v = float(v)
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"sensor {sensor.id!r}, detection {det.id!r}: {field} must be finite and > 0, got {v!r}")
-        out.append(v)
-    return np.array(out)
+        got = float(out[i])
+        raise ValueError(f"sensor {sensor.id!r}, detection {det.id!r}: {field} must be finite and > 0, got {got!r}")
+    return out
 
 
 def _value_column(sensor: Sensor, detections: Sequence[Detection], field: str) -> np.ndarray:
-    out = []
-    for det in detections:
-        v = getattr(det, field)
-        if v is None:
+    """Per-detection measured value, validated (present and finite) in one pass."""
+    raw = [getattr(det, field) for det in detections]
+    out = np.array([np.nan if v is None else float(v) for v in raw])
+    bad = ~np.isfinite(out)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        det = detections[i]
+        if raw[i] is None:
             raise ValueError(f"detection {det.id!r} from sensor {sensor.id!r} ({sensor.type}) lacks {field}")
-        v = float(v)
-        if not np.isfinite(v):
-            raise ValueError(f"detection {det.id!r} from sensor {sensor.id!r}: {field} must be finite, got {v!r}")
-        out.append(v)
-    return np.array(out)
+        got = float(out[i])
+        raise ValueError(f"detection {det.id!r} from sensor {sensor.id!r}: {field} must be finite, got {got!r}")
+    return out
 
 
 def _uses_elevation(sensor: Sensor, detections: Sequence[Detection]) -> bool:
