@@ -46,6 +46,8 @@ ENVIRONMENTS = [
 ]
 INTENTS = ["CIVILIAN_DELIVERY", "AERIAL_PHOTOGRAPHY", "PERIM_SURVEILLANCE", "AREA_RECONNAISSANCE", "ATTACK_VECTOR"]
 TRUE_W = np.array([0.15, 0.40, 0.25, 0.20])
+# Tasks: all confirmed tracks, and tracks assessed for at least 10 s (fragments left out).
+MIN_DURATION = {"detection": 0.0, "threat": 0.0, "detection@10s": 10.0, "threat@10s": 10.0}
 
 
 def suite_scenario(run: int, duration_s: float):
@@ -176,6 +178,7 @@ def main(argv=None) -> int:
 
     from droneshield.evaluation.fusion_metrics import (
         ablation_table,
+        concat_tracksets,
         cross_validate,
         deployment_table,
         evaluate_scores,
@@ -190,15 +193,15 @@ def main(argv=None) -> int:
     runs = 2 if args.quick else args.runs
     duration = 40.0 if args.quick else args.duration_s
     os.makedirs(args.out, exist_ok=True)
-    tsets, timing, max_flap, per_run = {"detection": [], "threat": []}, defaultdict(float), 0, []
+    tsets, timing, max_flap, per_run = {t: [] for t in MIN_DURATION}, defaultdict(float), 0, []
     for r in range(runs):
         sc = _scenario_obj(args.seed + r, duration)
-        res, site, tracks, rows, events, dt = run_pipeline(sc, seed=args.seed + r)
+        res, _, tracks, rows, events, dt = run_pipeline(sc, seed=args.seed + r)
         for k, v in dt.items():
             timing[k] += v
         labels = label_tracks(tracks, res.detections, res.truth)
-        for task in tsets:
-            tsets[task].append(make_trackset(rows, labels, task))
+        for task, parts in tsets.items():
+            parts.append(make_trackset(rows, labels, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
         max_flap = max(max_flap, max_changes_in_window(events))
         kinds = defaultdict(int)
         for _, kind, _ in labels.values():
@@ -207,16 +210,9 @@ def main(argv=None) -> int:
                         "kinds": dict(kinds), "rows": len(rows), **{k: round(v, 2) for k, v in dt.items()}})
         print(f"run {args.seed + r}: {per_run[-1]}", file=sys.stderr)
 
-    def concat(parts):
-        from droneshield.evaluation.fusion_metrics import TrackSet
-
-        return TrackSet(tuple(t for p in parts for t in p.tracks), np.concatenate([p.values for p in parts]),
-                        np.concatenate([p.available for p in parts]), np.concatenate([p.labels for p in parts]),
-                        tuple(k for p in parts for k in p.kinds), tuple(i for p in parts for i in p.intents))
-
     result = {"runs": per_run, "timing_s": dict(timing), "tasks": {}}
     for task, parts in tsets.items():
-        ts = concat(parts)
+        ts = concat_tracksets(parts)
         kinds = defaultdict(int)
         for k in ts.kinds:
             kinds[str(k)] += 1
@@ -236,11 +232,11 @@ def main(argv=None) -> int:
                  "learned_on_all": {"weights": learned_all.mean.as_dict(), **learned_scores},
                  "full_beats_every_subset": all(r["auc"] < abl[-1]["auc"] for r in abl[:-1])}
         result["tasks"][task] = entry
-        plot_roc(ts, os.path.join(args.out, f"fusion_roc_{task}.png"), title=f"Fusion ROC ({task})")
+        plot_roc(ts, os.path.join(args.out, f"fusion_roc_{task.replace('@', '_')}.png"), title=f"Fusion ROC ({task})")
     det = result["tasks"]["detection"]
     result.update({"auc": det["ablation"][-1]["auc"], "tpr_at_far": det["ablation"][-1]["tpr_at_far"],
                    "accuracy": det["ablation"][-1]["accuracy"], "far": det["ablation"][-1]["far"]})
-    all_det = concat(tsets["detection"])
+    all_det = concat_tracksets(tsets["detection"])
     result["weight_recovery"] = weight_recovery(all_det.values, all_det.available, seeds=2 if args.quick else 5)
     result["alerts"] = {"max_changes_per_10s_suite": max_flap}
     if not args.quick:
@@ -252,6 +248,8 @@ def main(argv=None) -> int:
           markdown_table(det["ablation"]), "", "### Deployment configurations (Table D-I)", "",
           markdown_table(det["deployments"]), "", "### Weight sensitivity (Table D-II)", "",
           markdown_table(det["weight_sensitivity"]), "",
+          f"## Detection, tracks assessed >= 10 s ({result['tasks']['detection@10s']['n_tracks']} tracks)", "",
+          markdown_table(result["tasks"]["detection@10s"]["ablation"]), "",
           f"## Threat task (hostile intent), {result['tasks']['threat']['n_tracks']} tracks", "",
           markdown_table(result["tasks"]["threat"]["ablation"])]
     with open(os.path.join(args.out, "fusion_suite.md"), "w", encoding="utf-8") as f:

@@ -31,9 +31,14 @@ explains the silence; a camera with ``night_vision``/``thermal`` in its
 ``extra`` is exempt; detections it does make at night are used), and for RF when RF is
 silent: a frequency-hopping, encrypted or autonomous drone emits nothing the DF
 sensor can classify, so RF silence is the FHSS blind spot of the paper, not
-evidence of absence (``rf_silence_is_missing``, default True). Acoustic and
-camera silence inside coverage *is* evidence (E = 0). The reason for each
-missing modality is reported.
+evidence of absence. Acoustic silence is treated the same way by default:
+ambient noise masks rotors, and when several targets share a bearing the
+tracker gives each report to one of them, so a silent array says little (on
+the fusion suite this raised the fused AUC slightly; see docs/fusion.md).
+Which modalities' silence is missing is ``silence_is_missing`` (default
+``("rf", "acoustic")``). Camera silence by day, with the track resolvable
+in the image, *is* evidence (E = 0). The reason for each missing modality is
+reported.
 
 Context C in [0, 1] (high = threatening):
 
@@ -79,6 +84,12 @@ __all__ = [
 MODALITY_SENSOR_TYPE = {"rf": "rf", "acoustic": "acoustic", "visual": "camera"}
 SENSOR_TYPE_MODALITY = {v: k for k, v in MODALITY_SENSOR_TYPE.items()}
 
+SILENCE_REASON = {
+    "rf": "rf silent (FHSS/encrypted/no link)",
+    "acoustic": "acoustic silent (masked by noise or a neighbour)",
+    "visual": "camera silent",
+}
+
 #: Camera classes that mean "a drone" (confidence read as drone likeness).
 DRONE_CLASSES = frozenset({"drone", "uav", "quadcopter", "multirotor", "fixed-wing", "fixed_wing", "hexacopter"})
 #: Camera classes that name something else (drone likeness = (1 - confidence) / 2).
@@ -92,7 +103,7 @@ class EvidenceConfig:
     window_s: float = 10.0
     min_expected: float = 1.0
     hit_rate_exponent: float = 1.0
-    rf_silence_is_missing: bool = True
+    silence_is_missing: tuple[str, ...] = ("rf", "acoustic")
     proximity_scale_m: float = 300.0
     closing_speed_scale_mps: float = 15.0
     time_to_asset_scale_s: float = 60.0
@@ -360,8 +371,8 @@ class EvidenceBuilder:
                     missing[m] = "night: camera silence is not evidence"
                 elif expected < cfg.min_expected:
                     missing[m] = "not in coverage"
-                elif m == "rf" and cfg.rf_silence_is_missing:
-                    missing[m] = "rf silent (FHSS/encrypted/no link)"
+                elif m in cfg.silence_is_missing:
+                    missing[m] = SILENCE_REASON[m]
                 else:
                     values[m] = 0.0
                     continue

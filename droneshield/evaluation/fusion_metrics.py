@@ -1,9 +1,11 @@
 """Evaluation of the fusion layer against simulated truth (paper Tables VI-B, VII, D-I, D-II, App. C).
 
-Unit of evaluation: the **track**. Each track's evidence is the mean of every
-component over the assessment rows where it was available (missing if it never
-was); its score is Eq. 2 on that evidence with the missing components
-renormalised away (:func:`droneshield.fusion.score.fuse_arrays`). Labels come
+Unit of evaluation: the **track**. Its score is the mean over its assessment
+rows of the fused threat T (Eq. 2, missing components renormalised away, see
+:func:`droneshield.fusion.score.fuse_arrays`); ablations recompute T on every
+row with the left-out modalities treated as missing. For learning weights a
+track is one incident whose evidence is the mean of every component over the
+rows where it was available (missing if it never was). Labels come
 from truth (evaluation only): a track's truth object is the majority
 ``truth_id`` of the detections it used (detection ``extra``); no majority
 object (clutter) -> label 0. Tasks:
@@ -52,6 +54,7 @@ __all__ = [
     "ablation_table",
     "accuracy_far",
     "auc",
+    "concat_tracksets",
     "corrected_t_interval",
     "cross_validate",
     "deployment_table",
@@ -101,20 +104,53 @@ SENSITIVITY_WEIGHTS: tuple[tuple[str, FusionWeights], ...] = (
 
 @dataclass(frozen=True)
 class TrackSet:
-    """Per-track evidence (n, 4), availability (n, 4), labels (n,) and the track ids / truth info."""
+    """Assessment rows grouped by track, with one label per track.
 
-    tracks: tuple[Any, ...]
+    ``row_values`` / ``row_available`` (R, 4) are the rows' evidence in Eq. 2
+    order; ``row_track`` (R,) the index of each row's track. ``values`` /
+    ``available`` (n, 4) are per-track means over the rows where a component
+    was available (the incident vectors the weights are learned from);
+    ``labels`` (n,) 0/1; ``kinds``/``intents`` the truth of each track.
+    """
+
+    tracks: tuple
     values: np.ndarray
     available: np.ndarray
     labels: np.ndarray
-    kinds: tuple[str | None, ...] = ()
-    intents: tuple[str | None, ...] = ()
+    kinds: tuple = ()
+    intents: tuple = ()
+    row_values: np.ndarray | None = None
+    row_available: np.ndarray | None = None
+    row_track: np.ndarray | None = None
 
     def subset(self, idx) -> TrackSet:
-        idx = np.asarray(idx)
+        idx = np.asarray(idx, int)
         pick = lambda seq: tuple(seq[i] for i in idx) if seq else ()
+        rv = ra = rt = None
+        if self.row_track is not None:
+            remap = np.full(len(self.labels), -1)
+            remap[idx] = np.arange(len(idx))
+            keep = remap[self.row_track] >= 0
+            rv, ra, rt = self.row_values[keep], self.row_available[keep], remap[self.row_track[keep]]
         return TrackSet(pick(self.tracks), self.values[idx], self.available[idx], self.labels[idx],
-                        pick(self.kinds), pick(self.intents))
+                        pick(self.kinds), pick(self.intents), rv, ra, rt)
+
+
+def concat_tracksets(parts: Sequence[TrackSet]) -> TrackSet:
+    """One :class:`TrackSet` from several runs (track keys become ``(run, track)``)."""
+    offs = np.cumsum([0] + [len(p.labels) for p in parts])
+    has_rows = all(p.row_track is not None for p in parts)
+    return TrackSet(
+        tuple((r, t) for r, p in enumerate(parts) for t in p.tracks),
+        np.concatenate([p.values for p in parts]).reshape(-1, 4),
+        np.concatenate([p.available for p in parts]).reshape(-1, 4),
+        np.concatenate([p.labels for p in parts]),
+        tuple(k for p in parts for k in p.kinds),
+        tuple(i for p in parts for i in p.intents),
+        np.concatenate([p.row_values for p in parts]).reshape(-1, 4) if has_rows else None,
+        np.concatenate([p.row_available for p in parts]).reshape(-1, 4) if has_rows else None,
+        np.concatenate([p.row_track + o for p, o in zip(parts, offs)]) if has_rows else None,
+    )
 
 
 # -- inputs ----------------------------------------------------------------------
@@ -170,19 +206,42 @@ def label_tracks(tracks: Iterable, detections: Iterable, truth: Iterable) -> dic
     return out
 
 
-def make_trackset(assessments, labels: Mapping[Any, tuple], task: str = "detection") -> TrackSet:
-    """Join per-track evidence with truth labels for ``task`` ('detection' or 'threat')."""
-    ids, values, avail = track_evidence(assessments)
-    keep = [i for i, t in enumerate(ids) if t in labels]
+def make_trackset(assessments, labels: Mapping[Any, tuple], task: str = "detection",
+                  min_duration_s: float = 0.0) -> TrackSet:
+    """Join assessment rows with truth labels for ``task`` ('detection' or 'threat').
+
+    Tracks assessed for less than ``min_duration_s`` (last row time - first row time) are left out.
+    """
+    rows = [a for a in assessments if a.track in labels]
+    span: dict = {}
+    for a in rows:
+        lo, hi = span.get(a.track, (a.t, a.t))
+        span[a.track] = (min(lo, a.t), max(hi, a.t))
+    keep_tracks = [t for t in dict.fromkeys(a.track for a in rows) if span[t][1] - span[t][0] >= min_duration_s]
+    index = {t: i for i, t in enumerate(keep_tracks)}
+    rows = [a for a in rows if a.track in index]
+    rv = np.zeros((len(rows), 4))
+    ra = np.zeros((len(rows), 4), bool)
+    for r, a in enumerate(rows):
+        for j, k in enumerate(COMPONENTS):
+            v = a.evidence.get(k)
+            if v is not None:
+                rv[r, j], ra[r, j] = float(v), True
+    rt = np.array([index[a.track] for a in rows], int)
+    n = len(keep_tracks)
+    cnt = np.zeros((n, 4))
+    tot = np.zeros((n, 4))
+    np.add.at(cnt, rt, ra.astype(float))
+    np.add.at(tot, rt, rv * ra)
+    values = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
     y, kinds, intents = [], [], []
-    for i in keep:
-        _, kind, intent = labels[ids[i]]
+    for t in keep_tracks:
+        _, kind, intent = labels[t]
         drone = kind == "drone"
         y.append(float(drone if task == "detection" else (drone and (intent or "").upper() in HOSTILE_INTENTS)))
         kinds.append(kind)
         intents.append(intent)
-    return TrackSet(tuple(ids[i] for i in keep), values[keep], avail[keep], np.array(y), tuple(kinds), tuple(intents))
-
+    return TrackSet(tuple(keep_tracks), values, cnt > 0, np.array(y), tuple(kinds), tuple(intents), rv, ra, rt)
 
 
 # -- metrics ---------------------------------------------------------------------
@@ -249,9 +308,17 @@ def corrected_t_interval(fold_values: Sequence[float], n_test_over_n_train: floa
 
 
 def _scores(ts: TrackSet, weights: FusionWeights, modalities: Sequence[str]) -> np.ndarray:
+    """Track scores: the mean over each track's rows of Eq. 2 restricted to ``modalities`` (+ context).
+
+    Without rows (a TrackSet built from per-track evidence only), Eq. 2 on the per-track means.
+    """
     mask = np.array([k in modalities or k == "context" for k in COMPONENTS])
-    t, _ = fuse_arrays(ts.values, ts.available & mask, weights)
-    return t
+    if ts.row_track is None:
+        t, _ = fuse_arrays(ts.values, ts.available & mask, weights)
+        return t
+    t_rows, _ = fuse_arrays(ts.row_values, ts.row_available & mask, weights)
+    n = len(ts.labels)
+    return np.bincount(ts.row_track, weights=t_rows, minlength=n) / np.maximum(np.bincount(ts.row_track, minlength=n), 1)
 
 
 def evaluate_scores(scores, labels, threshold: float = DEFAULT_THRESHOLD) -> dict:
