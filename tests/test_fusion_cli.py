@@ -1,12 +1,13 @@
 """`droneshield assess` and `droneshield fusion learn` end to end, including bad input."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
-
-from droneshield.cli import main
 from droneshield.core import formats
 from droneshield.core.types import Asset, Detection, Sensor, Site, TrackState
+
+from droneshield.cli import main
 
 COV = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
 
@@ -59,8 +60,7 @@ def test_assess_writes_valid_rows_and_the_drone_escalates_to_critical(scene, cap
 
 def _incidents(path, rows):
     with open(path, "w") as f:
-        for r in rows:
-            f.write((r if isinstance(r, str) else json.dumps(r)) + "\n")
+        f.writelines((r if isinstance(r, str) else json.dumps(r)) + "\n" for r in rows)
 
 
 def test_fusion_learn_writes_versioned_weights_that_assess_loads(scene, tmp_path):
@@ -75,7 +75,7 @@ def test_fusion_learn_writes_versioned_weights_that_assess_loads(scene, tmp_path
     _incidents(inc, rows)
     w = str(tmp_path / "weights.json")
     assert main(["fusion", "learn", "--incidents", inc, "--out", w]) == 0
-    doc = json.loads(open(w).read())
+    doc = json.loads(Path(w).read_text())
     assert doc["format"] == "droneshield-fusion-weights" and doc["version"] == 1 and doc["n_incidents"] == 40
     assert sum(doc["weights"].values()) == pytest.approx(1.0)
     assert _assess(paths, str(tmp_path / "a.jsonl"), "--weights", w) == 0
@@ -91,7 +91,7 @@ def test_bad_incidents_are_reported_and_the_clean_rest_is_learned(tmp_path, caps
     err = capsys.readouterr().err
     assert "incidents.jsonl:1: outcome: contradictory" in err and "incidents.jsonl:2: outcome: contradictory" in err
     assert "incidents.jsonl:3: evidence.rf" in err and "incidents.jsonl:5: <line>: duplicate of line 4" in err
-    assert json.loads(open(w).read())["n_incidents"] == 1
+    assert json.loads(Path(w).read_text())["n_incidents"] == 1
 
 
 def test_weights_file_of_another_version_is_an_error_not_a_fallback(scene, tmp_path, capsys):
