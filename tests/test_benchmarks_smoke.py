@@ -52,8 +52,9 @@ def test_bench_smoke_scaling_reports_a_row_per_size(capsys):
 
 def test_bench_smoke_saturation_reports_median_and_p99(capsys):
     res = _run("saturation", capsys)
-    t = res["rows"][0]["per_window"]
-    assert 0 < t["median_ms"] <= t["p99_ms"] <= t["max_ms"]
+    for key in ("per_sensor_scan", "per_window", "radar_scans_only"):
+        t = res["rows"][0][key]
+        assert 0 < t["median_ms"] <= t["p99_ms"] <= t["max_ms"]
 
 
 def test_bench_smoke_crossing_reports_id_switch_rate(capsys):
