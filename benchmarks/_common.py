@@ -89,10 +89,10 @@ def scan_batches(detections: Iterable[Detection], period_s: float, t0_s: float |
     return out
 
 
-def sensor_scans(detections: Iterable[Detection]) -> List[List[Detection]]:
+def sensor_scans(detections: Iterable[Detection]) -> list[list[Detection]]:
     """One batch per sensor scan: detections of one sensor with the same time, in time order
     (how a streaming deployment hands reports to the tracker as each sensor delivers them)."""
-    groups: Dict[tuple, List[Detection]] = {}
+    groups: dict[tuple, list[Detection]] = {}
     for d in detections:
         groups.setdefault((d.t, d.sensor), []).append(d)
     return [groups[k] for k in sorted(groups, key=lambda k: (k[0], str(k[1])))]
