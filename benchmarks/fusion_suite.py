@@ -27,6 +27,7 @@ Prints ONE JSON object (the tables) and writes, under ``--out``:
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -47,11 +48,29 @@ ENVIRONMENTS = [
 INTENTS = ["CIVILIAN_DELIVERY", "AERIAL_PHOTOGRAPHY", "PERIM_SURVEILLANCE", "AREA_RECONNAISSANCE", "ATTACK_VECTOR"]
 TRUE_W = np.array([0.15, 0.40, 0.25, 0.20])
 # Tasks: all confirmed tracks, and tracks assessed for at least 10 s (fragments left out).
-MIN_DURATION = {"detection": 0.0, "threat": 0.0, "detection@10s": 10.0, "threat@10s": 10.0}
+MIN_DURATION = {"detection": 0.0, "threat": 0.0, "detection@10s": 10.0, "threat@10s": 10.0,
+                "detection@oracle": 0.0}
+
+
+def perimeter_sensors(site_doc: dict) -> dict:
+    """The default site plus a ring of cameras (every 90 deg) and a second acoustic array and RF
+    sensor: a full perimeter deployment (Table D-I "Full Urban"), so every modality gets to see tracks."""
+    doc = json.loads(json.dumps(site_doc))
+    cam = next(x for x in doc["sensors"] if x["type"] == "camera")
+    for k, yaw in enumerate((120.0, 210.0, 300.0), start=2):
+        c = json.loads(json.dumps(cam))
+        c["id"] = f"cam{k}"
+        c["orientation_deg"] = {**c.get("orientation_deg", {}), "yaw": yaw}
+        doc["sensors"].append(c)
+    ac = next(x for x in doc["sensors"] if x["type"] == "acoustic")
+    doc["sensors"].append({**ac, "id": "ac2", "position": [-250.0, -200.0, 2.0]})
+    rf = next(x for x in doc["sensors"] if x["type"] == "rf")
+    doc["sensors"].append({**rf, "id": "rf3", "position": [-600.0, 450.0, 5.0]})
+    return doc
 
 
 def suite_scenario(run: int, duration_s: float):
-    """A mixed scenario dict for run ``run`` on the default site (sensors and assets of sim/scenarios/default.yaml)."""
+    """A mixed scenario for run ``run`` on the default site (sim/scenarios/default.yaml)."""
     from droneshield.sim.scenario import load_scenario
 
     base = load_scenario("default")
@@ -64,12 +83,15 @@ def suite_scenario(run: int, duration_s: float):
     return base, env, objects, [swarm], duration_s
 
 
-def _scenario_obj(run: int, duration_s: float):
+def _scenario_obj(run: int, duration_s: float, site_variant: str = "perimeter"):
     from droneshield.sim.scenario import scenario_from_dict
 
     base, env, objects, swarms, duration_s = suite_scenario(run, duration_s)
+    site_doc = _site_dict(base.site)
+    if site_variant == "perimeter":
+        site_doc = perimeter_sensors(site_doc)
     doc = {"name": f"fusion-suite-{run}", "duration_s": duration_s, "dt_s": 0.1, "seed": run,
-           "area_radius_m": base.area_radius_m, "environment": env, "site": _site_dict(base.site),
+           "area_radius_m": base.area_radius_m, "environment": env, "site": site_doc,
            "objects": objects, "swarms": swarms}
     return scenario_from_dict(doc, source=f"<fusion-suite run {run}>")
 
@@ -101,6 +123,34 @@ def run_pipeline(scenario, seed: int):
     return res, site, tracks, rows, events, {"simulate_s": t1 - t0, "track_s": t2 - t1, "assess_s": t3 - t2}
 
 
+def oracle_association(tracks, detections, labels):
+    """Track snapshots whose detection ids are replaced by *every* detection of the track's truth
+    object since the track's previous snapshot (evaluation only: reads truth). Clutter tracks are
+    left as they are. Separates what the fusion layer can do from what the tracker's association gives it."""
+    from dataclasses import replace
+
+    by_obj = defaultdict(list)
+    for d in detections:
+        tid = d.extra.get("truth_id")
+        if tid is not None:
+            by_obj[str(tid)].append((float(d.t), d.id))
+    times = {k: np.array([t for t, _ in v]) for k, v in by_obj.items()}
+    ids = {k: [i for _, i in v] for k, v in by_obj.items()}
+    last_t: dict = {}
+    out = []
+    for snap in sorted(tracks, key=lambda s: float(s.t)):
+        lab = labels.get(snap.track)
+        tid = lab[0] if lab else None
+        if tid is None or tid not in times or snap.status != "confirmed":
+            out.append(snap)
+            continue
+        t0 = last_t.get(snap.track, float(snap.t) - 1.0)
+        lo, hi = np.searchsorted(times[tid], [t0, float(snap.t)], side="right")
+        last_t[snap.track] = float(snap.t)
+        out.append(replace(snap, detections=tuple(ids[tid][lo:hi])))
+    return out
+
+
 def max_changes_in_window(events, window_s: float = 10.0) -> int:
     """Largest number of level changes of one track within any ``window_s`` (changes at t and t + window count once)."""
     by = defaultdict(list)
@@ -127,7 +177,8 @@ def attack_lead_time(seed: int):
     a1 = next(a for a in site.assets if a.id == "A1")
     enter = None
     for s in sorted((s for s in res.truth if s.id == "ATK"), key=lambda s: s.t):
-        if np.linalg.norm(np.asarray(s.position) - np.asarray(a1.position)) <= a1.radius_m:
+        # Horizontal distance: the protected zone is a cylinder (as in fusion.evidence.asset_entry_time_s).
+        if np.linalg.norm(np.asarray(s.position)[:2] - np.asarray(a1.position)[:2]) <= a1.radius_m:
             enter = float(s.t)
             break
     crit = [r.t for r in rows if r.track in atk_tracks and r.alert in ("CRITICAL", "SWARM_CRITICAL")]
@@ -170,6 +221,8 @@ def main(argv=None) -> int:
     p.add_argument("--duration-s", type=float, default=90.0)
     p.add_argument("--seed", type=int, default=1, help="seed offset")
     p.add_argument("--out", default="outputs/fusion_suite", help="output folder")
+    p.add_argument("--site", choices=["perimeter", "default"], default="perimeter",
+                   help="perimeter: default site + 3 cameras, 1 acoustic array, 1 RF sensor (default); default: as is")
     p.add_argument("--quick", action="store_true", help="2 short runs, no attack scenario (smoke test)")
     args = p.parse_args(argv)
 
@@ -195,13 +248,19 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     tsets, timing, max_flap, per_run = {t: [] for t in MIN_DURATION}, defaultdict(float), 0, []
     for r in range(runs):
-        sc = _scenario_obj(args.seed + r, duration)
-        res, _, tracks, rows, events, dt = run_pipeline(sc, seed=args.seed + r)
+        sc = _scenario_obj(args.seed + r, duration, args.site)
+        res, site, tracks, rows, events, dt = run_pipeline(sc, seed=args.seed + r)
         for k, v in dt.items():
             timing[k] += v
         labels = label_tracks(tracks, res.detections, res.truth)
         for task, parts in tsets.items():
+            if task.endswith("@oracle"):
+                continue
             parts.append(make_trackset(rows, labels, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
+        from droneshield.fusion.assess import assess_tracks
+
+        o_rows = assess_tracks(site, oracle_association(tracks, res.detections, labels), res.detections)
+        tsets["detection@oracle"].append(make_trackset(o_rows, labels, "detection"))
         max_flap = max(max_flap, max_changes_in_window(events))
         kinds = defaultdict(int)
         for _, kind, _ in labels.values():
@@ -250,6 +309,9 @@ def main(argv=None) -> int:
           markdown_table(det["weight_sensitivity"]), "",
           f"## Detection, tracks assessed >= 10 s ({result['tasks']['detection@10s']['n_tracks']} tracks)", "",
           markdown_table(result["tasks"]["detection@10s"]["ablation"]), "",
+          ("## Detection with oracle association (upper bound of the fusion layer, "
+           f"{result['tasks']['detection@oracle']['n_tracks']} tracks)"), "",
+          markdown_table(result["tasks"]["detection@oracle"]["ablation"]), "",
           f"## Threat task (hostile intent), {result['tasks']['threat']['n_tracks']} tracks", "",
           markdown_table(result["tasks"]["threat"]["ablation"])]
     with open(os.path.join(args.out, "fusion_suite.md"), "w", encoding="utf-8") as f:

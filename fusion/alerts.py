@@ -27,6 +27,15 @@ kept inside (0, 1)):
 * default:      0.25 / 0.45 / 0.65 / 0.85
 * operational:  0.40 / 0.60 / 0.80 / 0.95
 
+Approach floor (an addition to Table II, in the spirit of the paper's 30 s
+advance-warning horizon): a drone-like track (T at least ``approach_min_score``,
+default the ELEVATED bound) whose straight-line course enters an asset's
+protection radius within ``critical_horizon_s`` (30 s) is at least CRITICAL,
+within ``high_horizon_s`` (60 s) at least HIGH. Eq. 2 scores *whether* a track
+is a drone; how soon it reaches an asset decides how urgent the response is,
+and with weak evidence (an FHSS link far from camera and microphones) the score
+alone would never reach CRITICAL before impact.
+
 Flap control. *Hysteresis*: a level is entered when T reaches its bound and
 left downward only when T falls below bound - ``hysteresis``. *Dwell*: after a
 change the level is held at least ``min_dwell_s`` seconds before any further
@@ -112,6 +121,9 @@ class AlertConfig:
     hysteresis: float = 0.05
     min_dwell_s: float = 10.0
     swarm_min_score: float | None = None  # None -> thresholds.elevated
+    critical_horizon_s: float | None = 30.0
+    high_horizon_s: float | None = 60.0
+    approach_min_score: float | None = None  # None -> thresholds.elevated
 
     def __post_init__(self):
         if not (math.isfinite(self.hysteresis) and 0.0 <= self.hysteresis < self.thresholds.elevated):
@@ -122,6 +134,10 @@ class AlertConfig:
     @property
     def swarm_floor(self) -> float:
         return self.thresholds.elevated if self.swarm_min_score is None else float(self.swarm_min_score)
+
+    @property
+    def approach_floor(self) -> float:
+        return self.thresholds.elevated if self.approach_min_score is None else float(self.approach_min_score)
 
 
 def alert_config(preset: str = "default", **overrides) -> AlertConfig:
@@ -187,8 +203,8 @@ class AlertEngine:
         self.config = alert_config(config) if isinstance(config, str) else config
         self._state: dict[Any, _State] = {}
 
-    def target_level(self, threat: float, current: int, hostile_swarm: bool) -> int:
-        """Level index the score asks for from level ``current`` (hysteresis applied, no dwell)."""
+    def target_level(self, threat: float, current: int, hostile_swarm: bool, time_to_asset_s: float | None = None) -> int:
+        """Level index asked for from level ``current`` (hysteresis applied, no dwell)."""
         cfg = self.config
         if hostile_swarm and threat >= cfg.swarm_floor - (cfg.hysteresis if current == 4 else 0.0):
             return 4
@@ -196,12 +212,28 @@ class AlertEngine:
         up = sum(1 for b in bounds if threat >= b)
         cur = min(current, 3)
         if up >= cur:
-            return up
-        # Below the current level: step down only past bound - hysteresis.
-        return sum(1 for k, b in enumerate(bounds, start=1) if (threat >= b - cfg.hysteresis if k <= cur else threat >= b))
+            level = up
+        else:
+            # Below the current level: step down only past bound - hysteresis.
+            level = sum(1 for k, b in enumerate(bounds, start=1)
+                        if (threat >= b - cfg.hysteresis if k <= cur else threat >= b))
+        return max(level, self._approach_level(threat, time_to_asset_s))
 
-    def update(self, track: Any, t_s: float, threat: float, swarm: Any = None) -> AlertDecision:
-        """Level of ``track`` at time ``t_s`` (s) given fused ``threat`` in [0, 1] and an optional swarm verdict."""
+    def _approach_level(self, threat: float, tau_s: float | None) -> int:
+        """Level floor of a drone-like track on course into an asset's radius within the horizons."""
+        cfg = self.config
+        if tau_s is None or not math.isfinite(tau_s) or threat < cfg.approach_floor:
+            return 0
+        if cfg.critical_horizon_s is not None and tau_s <= cfg.critical_horizon_s:
+            return 3
+        if cfg.high_horizon_s is not None and tau_s <= cfg.high_horizon_s:
+            return 2
+        return 0
+
+    def update(self, track: Any, t_s: float, threat: float, swarm: Any = None,
+               time_to_asset_s: float | None = None) -> AlertDecision:
+        """Level of ``track`` at time ``t_s`` (s) given fused ``threat`` in [0, 1], an optional swarm
+        verdict and the time (s) until its course enters an asset's radius (None/inf: not on course)."""
         t_s = float(t_s)
         if not math.isfinite(t_s):
             raise ValueError(f"track {track!r}: time must be finite, got {t_s!r}")
@@ -210,13 +242,13 @@ class AlertEngine:
         hostile = swarm_is_hostile(swarm)
         st = self._state.get(track)
         if st is None:
-            target = self.target_level(float(threat), 0, hostile)
+            target = self.target_level(float(threat), 0, hostile, time_to_asset_s)
             self._state[track] = _State(target, t_s if target != 0 else -math.inf, t_s)
             return self._decision(t_s, track, target, None, target != 0, target)
         if t_s < st.t_last:
             raise ValueError(f"track {track!r}: time went backwards ({t_s} < {st.t_last}); feed updates in time order")
         st.t_last = t_s
-        target = self.target_level(float(threat), st.level, hostile)
+        target = self.target_level(float(threat), st.level, hostile, time_to_asset_s)
         prev = st.level
         if target != st.level and t_s - st.t_change >= self.config.min_dwell_s:
             st.level, st.t_change = target, t_s

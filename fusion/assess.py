@@ -21,7 +21,7 @@ from typing import Any
 from droneshield.core.types import Assessment, Detection, Site, TrackState
 
 from .alerts import AlertConfig, AlertEngine, alert_config
-from .evidence import EvidenceBuilder, EvidenceConfig
+from .evidence import EvidenceBuilder, EvidenceConfig, asset_entry_time_s
 from .score import PAPER_WEIGHTS, FusionWeights, fuse
 
 __all__ = ["AlertEvent", "alert_timeline", "assess_tracks"]
@@ -72,7 +72,8 @@ def assess_tracks(
         ev = builder.update(snap)
         score = fuse(ev.as_dict(), weights)
         verdict = _verdict(swarm, snap.track, float(snap.t))
-        dec = engine.update(snap.track, float(snap.t), score.threat, verdict)
+        tau_s, asset_id = asset_entry_time_s(snap.position, snap.velocity, site)
+        dec = engine.update(snap.track, float(snap.t), score.threat, verdict, tau_s)
         if events is not None and dec.changed:
             events.append(
                 AlertEvent(dec.t, dec.track, dec.level, dec.previous, score.threat, dec.info.operator_action,
@@ -84,6 +85,8 @@ def assess_tracks(
             "weights": w,
             "cooperative_aircraft": ev.cooperative,
             "operator_action": dec.info.operator_action,
+            "time_to_asset_s": tau_s if tau_s != float("inf") else None,
+            "asset": asset_id,
             "counts": {m: {"received": n, "expected": round(e, 3)} for m, (n, e) in ev.counts.items()},
         }
         rows.append(

@@ -211,6 +211,33 @@ def context_score(
     return float(min(1.0, max(0.0, num / den)))
 
 
+def asset_entry_time_s(position_enu_m, velocity_enu_mps, site: Site) -> tuple[float, str | None]:
+    """Time (s) until a straight-line track enters the nearest-in-time asset's protection radius.
+
+    Horizontal geometry (the protected zone is a vertical cylinder of ``radius_m``
+    about the asset): solve ``|p + v t - a| = r`` in the east-north plane for the
+    smallest ``t >= 0``; 0 inside the radius; ``inf`` when the path misses every
+    asset or there are none. Returns ``(t_s, asset_id)``.
+    """
+    best, best_id = float("inf"), None
+    p = np.asarray(position_enu_m, float)[:2]
+    v = np.asarray(velocity_enu_mps, float)[:2]
+    vv = float(v @ v)
+    for a in site.assets:
+        d = p - np.asarray(a.position, float)[:2]
+        c = float(d @ d) - a.radius_m**2
+        if c <= 0:
+            return 0.0, a.id
+        b = float(d @ v)
+        disc = b * b - vv * c
+        if vv <= 0 or b >= 0 or disc < 0:
+            continue
+        t = (-b - np.sqrt(disc)) / vv
+        if t < best:
+            best, best_id = float(t), a.id
+    return best, best_id
+
+
 def _detect_weight(sensor, pos: np.ndarray, config: EvidenceConfig, camera=None) -> np.ndarray:
     """Fraction (m,) of the sensor's nominal P_d that applies at ENU points ``pos`` (m, 3).
 

@@ -82,3 +82,12 @@ def test_time_going_backwards_is_an_error():
     eng.update("x", 5.0, 0.2)
     with pytest.raises(ValueError, match="backwards"):
         eng.update("x", 4.0, 0.2)
+
+
+def test_drone_on_course_into_an_asset_is_critical_within_the_30_s_horizon():
+    eng = AlertEngine(AlertConfig(min_dwell_s=0.0))
+    assert eng.update("x", 0.0, 0.35, time_to_asset_s=90.0).level == "ELEVATED"
+    assert eng.update("x", 1.0, 0.35, time_to_asset_s=59.0).level == "HIGH"
+    assert eng.update("x", 2.0, 0.35, time_to_asset_s=29.0).level == "CRITICAL"
+    # A bird-like score on the same course is not escalated by the approach rule.
+    assert AlertEngine(AlertConfig(min_dwell_s=0.0)).update("b", 0.0, 0.10, time_to_asset_s=5.0).level == "BASELINE"

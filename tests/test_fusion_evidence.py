@@ -11,7 +11,12 @@ from droneshield.core.types import (
     TrackState,
 )
 from droneshield.fusion.assess import assess_tracks
-from droneshield.fusion.evidence import EvidenceBuilder, EvidenceConfig, context_score
+from droneshield.fusion.evidence import (
+    EvidenceBuilder,
+    EvidenceConfig,
+    asset_entry_time_s,
+    context_score,
+)
 
 COV = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
 
@@ -151,3 +156,15 @@ def test_camera_detections_made_at_night_are_still_used():
     ev = [b.update(s) for s in snaps][-1]
     assert ev.visual == pytest.approx(0.5)
     assert "visual" not in ev.missing
+
+
+def test_asset_entry_time_solves_the_straight_line_crossing_of_the_radius():
+    site = _site()  # asset "hq" at the origin, radius 100 m
+    tau, aid = asset_entry_time_s((0.0, 1000.0, 50.0), (0.0, -20.0, 0.0), site)
+    assert aid == "hq" and tau == pytest.approx((1000.0 - 100.0) / 20.0)
+    # Offset path: crosses the circle where x^2 + y^2 = 100^2 with x = 60 -> y = 80.
+    tau, _ = asset_entry_time_s((60.0, 1000.0, 50.0), (0.0, -20.0, 0.0), site)
+    assert tau == pytest.approx((1000.0 - 80.0) / 20.0)
+    assert asset_entry_time_s((150.0, 1000.0, 50.0), (0.0, -20.0, 0.0), site)[0] == float("inf")  # misses
+    assert asset_entry_time_s((0.0, 1000.0, 50.0), (0.0, 20.0, 0.0), site)[0] == float("inf")  # leaving
+    assert asset_entry_time_s((10.0, 10.0, 50.0), (0.0, 20.0, 0.0), site)[0] == 0.0  # inside
