@@ -115,7 +115,8 @@ def test_ten_thousand_clutter_detections_in_one_scan_keep_the_track_and_latency_
     assert [s.track for s in snaps if s.status == "confirmed"] == [0]
     assert "hit" in snaps[0].detections
     cap = tracker.config.max_unassociated_per_scan
-    assert tracker.stats["clutter_flood"] >= 10_000 - cap
+    # Clutter in the confirmed track's gate never reaches initiation; of the rest, only `cap` do.
+    assert tracker.stats["clutter_flood"] + tracker.stats["gated_not_initiated"] >= 10_000 - cap
     assert tracker.n_tracks <= 1 + cap
     assert elapsed < 2.0, elapsed  # generous for a shared 2-core CI box; typically well under
 

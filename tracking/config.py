@@ -60,6 +60,8 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     "llr_drop": 20.0,
     # Tentative track: dropped when it can no longer reach M-of-N, or after this long without update.
     "tentative_max_coast_s": 3.0,
+    # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped.
+    "max_position_sigma_m": 200.0,
 }
 
 DEFAULT_INIT: Mapping[str, Any] = {
@@ -110,7 +112,10 @@ class TrackerConfig:
     as false alarms per scan per unit measurement volume (rad, m, px);
     ``spatial_gate`` enable the coarse k-d tree gate; ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
-    detection keys are remembered for duplicate detection.
+    detection keys are remembered for duplicate detection; two tracks whose
+    6-D states agree inside the ``merge_probability`` chi-square quantile of
+    their summed covariances (candidates within ``merge_radius_m``) are one
+    target and the younger is dropped (0 disables).
     """
 
     motion: Any = "cv"
@@ -130,6 +135,8 @@ class TrackerConfig:
     spatial_gate: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
+    merge_probability: float = 0.9
+    merge_radius_m: float = 50.0
 
     def __post_init__(self):
         for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):

@@ -21,9 +21,15 @@ Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
   opportunities were hits (or, with ``llr_confirm`` set, when ``llr`` reaches
   it); it is **dropped** when N opportunities have passed without
   confirmation, or after ``tentative_max_coast_s`` without an update;
-* a confirmed track is **deleted** after ``max_misses`` consecutive misses,
-  after ``max_coast_s`` without any update, or when ``llr`` falls
-  ``llr_drop`` below ``llr_max``.
+* a confirmed track is **deleted** after ``max_misses`` consecutive misses
+  by one of the sensors that have detected it, after ``max_coast_s`` without
+  any update, when ``llr`` falls ``llr_drop`` below ``llr_max``, or when its
+  horizontal position sigma exceeds ``max_position_sigma_m`` (any track).
+
+Opportunities: only a sensor that has detected the track before can miss it,
+and not while a detection in the track's gate went to a neighbouring track
+(closely spaced targets); so a sensor that cannot see a target, or is silent,
+neither confirms nor deletes it.
 """
 from __future__ import annotations
 
@@ -56,6 +62,7 @@ class ScoreRules:
     max_coast_s: float = 6.0
     llr_drop: float = 20.0
     tentative_max_coast_s: float = 3.0
+    max_position_sigma_m: float = 200.0
 
     @classmethod
     def from_config(cls, confirm: Mapping, delete: Mapping) -> ScoreRules:
@@ -67,14 +74,17 @@ class ScoreRules:
             max_coast_s=float(delete["max_coast_s"]),
             llr_drop=float(delete["llr_drop"]),
             tentative_max_coast_s=float(delete["tentative_max_coast_s"]),
+            max_position_sigma_m=float(delete["max_position_sigma_m"]),
         )
 
     def birth_hits(self, n_detections: int) -> int:
-        """Hits credited to a new track started from ``n_detections`` detections.
+        """Hits credited to a new track: one, however many detections started it.
 
-        At most M - 1, so every track needs at least one later update to confirm.
+        A triangulated start from several asynchronous bearings is still one
+        noisy fix; M - 1 further hits must confirm it (this keeps the poorly
+        localised first seconds of passive tracks out of the confirmed output).
         """
-        return int(min(max(n_detections, 1), self.m - 1)) if self.llr_confirm is None else int(max(n_detections, 1))
+        return 1
 
     def hits_in_window(self, hist: np.ndarray) -> np.ndarray:
         """Number of hits among the last N opportunities."""

@@ -196,6 +196,9 @@ class Tracker:
         self._sensor_index = {sid: i for i, sid in enumerate(site.sensor_ids)}
         self._sensor_pos = np.array([s.position for s in site.sensors], float).reshape(-1, 3)
         self._sensor_range = np.array([s.max_range_m for s in site.sensors], float)
+        self._n_sensors = len(site.sensors)
+        if self._n_sensors > 64:
+            raise ValueError(f"the tracker supports at most 64 sensors per site, got {self._n_sensors}")
         self.motion = resolve("motion", cfg.motion)
         self.filter = resolve("filter", cfg.filter)
         self.associator = resolve("associator", cfg.associator)
@@ -225,7 +228,9 @@ class Tracker:
         self.stats: dict[str, Any] = {r: 0 for r in REJECT_REASONS}
         self.stats.update(
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
-             "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0}
+             "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
+             "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
+             "deleted_vague": 0, "gated_not_initiated": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -245,7 +250,7 @@ class Tracker:
             id=np.zeros(0, np.int64), t=np.zeros(0), status=np.zeros(0, np.int8), llr=np.zeros(0),
             llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
-            smask=np.zeros(0, np.uint64),
+            smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
         )
         return cols
 
@@ -525,6 +530,7 @@ class Tracker:
             return
         M = len(dets)
         used_det = np.zeros(M, bool)
+        in_conf_gate = np.zeros(M, bool)
         updated = np.zeros(N, bool)
         if N:
             est_cols = self._est.columns()
@@ -539,6 +545,10 @@ class Tracker:
             problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd, log_clutter, x6)
             assignment: Assignment = self.associator.associate(problem)
             used_det |= assignment.associated_detections(M)
+            # A detection inside a confirmed track's gate that the track did not take is
+            # most likely a second report of it (unresolved targets, multipath): not a new target.
+            in_conf_gate = np.zeros(M, bool)
+            in_conf_gate[pdet[c["status"][pt] == CONFIRMED]] = True
             # RP group members do not compete: each takes its best remaining gated detection.
             rp = ~sel & ~used_det[pdet]
             extra_t, extra_d = np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -565,23 +575,37 @@ class Tracker:
                 else:
                     self._mixture_update(pred, new_cols, at, aw, gain, hit_gain, updated)
             hit = updated
-            opp = covered | hit
+            # A covered track with a detection in its gate that went to a neighbour has not
+            # shown absence (closely spaced targets): no miss is counted for it.
+            shadowed = np.zeros(N, bool)
+            shadowed[pt[used_det[pdet]]] = True
+            # Only a sensor that has detected a track before can miss it: a sensor that
+            # cannot see this target at all (no RF link, out of its field of view in
+            # practice) says nothing about it.
+            si = self._sensor_index[sensor.id]
+            bit = np.uint64(1 << si)
+            seen = (c["smask"] & bit) != 0
+            opp = ((covered & ~shadowed) & seen) | hit
             # Scores and histories of every track this scan could have detected.
             idx = np.flatnonzero(opp)
-            c["hist"][idx], c["n_opp"][idx], c["misses"][idx] = record_opportunity(
+            c["hist"][idx], c["n_opp"][idx], _ = record_opportunity(
                 c["hist"][idx], c["n_opp"][idx], c["misses"][idx], hit[idx], rules.n)
+            c["smiss"][idx, si] = np.where(hit[idx], 0, c["smiss"][idx, si] + 1)
             c["llr"][idx] += np.where(hit[idx], hit_gain[idx], np.log(1.0 - pd))
             c["llr_max"] = np.maximum(c["llr_max"], c["llr"])
             c["t"][updated] = t
             c["t_hit"][updated] = t
-            c["smask"][updated] |= np.uint64(1 << (self._sensor_index[sensor.id] % 64))
+            c["smask"][updated] |= bit
+            # Consecutive misses of a track: the fewest among the sensors that have seen it.
+            c["misses"] = self._lost_count(c)
             self._used_ids = {}
             for i, j in zip(at.tolist(), ad.tolist()):
                 self._used_ids.setdefault(i, []).append(dets[j])
             self._prune_groups()
             self._confirm_and_delete(t, emit, scan)
-        # Initiation from what no track took.
-        free = [dets[j] for j in np.flatnonzero(~used_det)]
+        # Initiation from what no track took (and no confirmed track gated).
+        self.stats["gated_not_initiated"] += int(np.sum(~used_det & in_conf_gate))
+        free = [dets[j] for j in np.flatnonzero(~used_det & ~in_conf_gate)]
         cap = int(cfg.max_unassociated_per_scan)
         if len(free) > cap:
             order = sorted(range(len(free)), key=lambda j: -float(free[j].confidence))
@@ -694,6 +718,9 @@ class Tracker:
         pos = self._est.mean_cov({k: c[k] for k in self._est.columns()})[0][:, :3]
         dist = np.linalg.norm(pos[:, None, :] - self._sensor_pos[None], axis=2)
         outside = ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+        # A track whose horizontal position is this uncertain no longer locates anything.
+        P2 = self._est.mean_cov({k: c[k] for k in self._est.columns()})[1][:, :2, :2]
+        vague = np.linalg.eigvalsh(P2)[:, -1] > rules.max_position_sigma_m**2
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
         newly = tent & rules.confirms(c["hist"], c["llr"])
         c["status"][newly] = CONFIRMED
@@ -701,14 +728,61 @@ class Tracker:
         dt = t - c["t_hit"]
         in_group = c["group"] >= 0
         drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, rules.drops_tentative(c["n_opp"], dt))
-        drop |= (c["status"] == TENTATIVE) & outside
+        drop |= (c["status"] == TENTATIVE) & (outside | (vague & (c["group"] < 0)))
         conf = c["status"] == CONFIRMED
-        kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside)
+        kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside | vague)
+        if kill.any():
+            k = np.flatnonzero(kill)
+            self.stats["deleted_misses"] += int(np.sum(c["misses"][k] >= rules.max_misses))
+            self.stats["deleted_coast"] += int(np.sum(dt[k] > rules.max_coast_s))
+            self.stats["deleted_score"] += int(np.sum(c["llr"][k] < c["llr_max"][k] - rules.llr_drop))
+            self.stats["deleted_outside"] += int(np.sum(outside[k]))
+            self.stats["deleted_vague"] += int(np.sum(vague[k]))
+        drop |= self._duplicates(kill | drop)
         # Snapshots of confirmed tracks updated by this scan.
         upd = np.flatnonzero(conf & ~kill & (c["t_hit"] == t))
         if emit and len(upd):
             self._emit.extend(self._snapshots(c, upd, self._used_ids))
-        self._remove(drop | kill | (c["status"] == DELETED), kill, t, emit)
+        self._remove(drop | kill | (c["status"] == DELETED), kill | (drop & conf), t, emit)
+
+    def _duplicates(self, gone: np.ndarray) -> np.ndarray:
+        """Tracks that duplicate a better one (same target): the younger, or the tentative, of a pair.
+
+        Two tracks are one target when their 6-D state difference is inside the
+        ``merge_probability`` chi-square quantile of the summed covariances
+        (two tracks of one target share measurements, so their difference is far
+        smaller than that bound; two targets 20 m apart tracked to a few metres are
+        far outside it). Candidate pairs come from a k-d tree on positions.
+        """
+        c = self._cols
+        out = np.zeros(len(c["id"]), bool)
+        live = np.flatnonzero(~gone & (c["group"] < 0))
+        if len(live) < 2 or self.config.merge_probability <= 0:
+            return out
+        x6, P6 = self._est.mean_cov({k: c[k][live] for k in self._est.columns()})
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(x6[:, :3]).query_pairs(float(self.config.merge_radius_m), output_type="ndarray")
+        if len(pairs) == 0:
+            return out
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = x6[i] - x6[j]
+        S = P6[i] + P6[j]
+        try:
+            m2 = np.einsum("ni,ni->n", d, np.linalg.solve(S, d[..., None])[..., 0])
+        except np.linalg.LinAlgError:
+            return out
+        same = m2 <= chi2_gate(6, float(self.config.merge_probability))
+        if not same.any():
+            return out
+        i, j = live[i[same]], live[j[same]]
+        # Keep the confirmed one, else the older one (smaller id).
+        rank_i = (c["status"][i] == CONFIRMED).astype(int) * 2 + (c["id"][i] < c["id"][j])
+        rank_j = (c["status"][j] == CONFIRMED).astype(int) * 2 + (c["id"][j] < c["id"][i])
+        loser = np.where(rank_i >= rank_j, j, i)
+        out[loser] = True
+        self.stats["merged"] += int(len(np.unique(loser)))
+        return out
 
     def _delete_stale(self, t: float, emit: bool):
         c, rules = self._cols, self.rules
@@ -762,15 +836,26 @@ class Tracker:
             born=np.array([b.t for b in born], float),
             t_hit=np.array([b.t for b in born], float),
             smask=np.array([self._sensor_bits(b.detections) for b in born], np.uint64),
+            smiss=np.zeros((k, self._n_sensors), np.int64),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
         self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
 
+    def _lost_count(self, c) -> np.ndarray:
+        """Consecutive misses: the most among the sensors that have detected the track.
+
+        (A hit by an imprecise sensor whose gate is full of other targets must not
+        keep alive a track its precise sensor has lost.)"""
+        if not self._n_sensors or not len(c["smask"]):
+            return np.zeros(len(c["smask"]), np.int64)
+        seen = ((c["smask"][:, None] >> np.arange(self._n_sensors, dtype=np.uint64)[None]) & np.uint64(1)) != 0
+        return np.where(seen, c["smiss"], 0).max(axis=1).astype(np.int64)
+
     def _sensor_bits(self, dets) -> int:
         bits = 0
         for d in dets:
-            bits |= 1 << (self._sensor_index[d.sensor] % 64)
+            bits |= 1 << self._sensor_index[d.sensor]
         return bits
 
     def _snapshots(self, cols, idx, used: dict | None, status: str | None = None) -> list[TrackState]:
