@@ -8,7 +8,7 @@ resized to each number of drones, is tracked by DroneShield (default
 configuration) and, at the smaller sizes, by the Stone Soup EKF/GNN peer of
 ``stonesoup_radar.py`` (q = ``--stonesoup-q``), scan by scan in this process
 on one core. Per size: median / mean / p99 ms per scan of both, the ratio of
-means, and our GOSPA per target (1 s evaluation steps) to show the tracking
+means, and our GOSPA / sqrt(n) (1 s evaluation steps; the RMS per-target term) to show the tracking
 still works at that size. Prints one JSON object.
 """
 from __future__ import annotations
@@ -41,7 +41,9 @@ def main(argv=None) -> int:
         s = evaluate_tracks(sc.truth, ours.tracks, cutoff_m=args.cutoff_m, eval_times_s=steps).summary()
         row = {"n_targets": n, "n_detections": len(sc.detections), "n_scans": len(batches),
                "ours": C.timing_summary(ours.scan_times_s),
-               "ours_gospa_mean": s["gospa_mean"], "ours_gospa_per_target": C.ratio(s["gospa_mean"], n),
+               "ours_gospa_mean": s["gospa_mean"],
+               # GOSPA^2 sums per-target terms, so GOSPA / sqrt(n) is the RMS contribution of one target
+               "ours_gospa_per_sqrt_target": C.ratio(s["gospa_mean"], np.sqrt(n)),
                "ours_rmse_m": s["rmse_m"], "ours_n_tracks": s["n_tracks"],
                "ours_ms_per_target": C.ratio(C.timing_summary(ours.scan_times_s)["mean_ms"], n)}
         if n in args.stonesoup_sizes:
