@@ -24,6 +24,8 @@ COMMANDS = {
     "report": ("droneshield.commands.report", "print simulator statistics reports (e.g. kinematics vs Table B-I)"),
     "track": ("droneshield.commands.track", "run the multi-target tracker: detections -> tracks.jsonl"),
     "evaluate": ("droneshield.commands.evaluate", "score tracks or assessments against truth; prints one JSON object"),
+    "smooth": ("droneshield.commands.smooth", "smooth recorded tracks with a GTSAM factor graph: tracks.jsonl -> smoothed tracks.jsonl"),
+    "calibrate": ("droneshield.commands.calibrate", "estimate sensor azimuth biases from recorded tracks; prints JSON, --out writes a corrected site"),
     "assess": ("droneshield.commands.assess", "fuse evidence into threat scores and alert levels: tracks -> assessments.jsonl"),
     "fusion": ("droneshield.commands.fusion", "learn the fusion weights from confirmed incidents (Dirichlet-Bayesian, Eq. 3)"),
 }

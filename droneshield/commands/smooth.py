@@ -1,0 +1,107 @@
+"""``droneshield smooth``: factor-graph smoothing of recorded tracks.
+
+    droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
+                       [--robust huber|cauchy|none] [--q-mps2 2.0] [--max-iterations 30] [--time-limit-s 30]
+
+Writes the same ``tracks.jsonl`` format: every input row, with each track's
+state and covariance replaced by the smoothed ones (``"smoothed": true`` in
+the row; rows of tracks that could not be smoothed are written unchanged).
+``--rts`` writes the Rauch–Tung–Striebel baseline instead (filter rows only,
+no detections used).
+
+stderr: each bad input line (file:line: field: message), each smoothing
+issue (track, detection, sensor: message), then one JSON summary line.
+Exit code 1 if any input line was bad or any track could not be smoothed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+HELP = "smooth recorded tracks with a GTSAM factor graph: tracks.jsonl -> smoothed tracks.jsonl"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--site", required=True, help="site.json")
+    parser.add_argument("--detections", required=True, help="detections.jsonl the tracks were made from")
+    parser.add_argument("--tracks", required=True, help="tracks.jsonl from `droneshield track` ('-' = stdin)")
+    parser.add_argument("--out", required=True, help="smoothed tracks.jsonl ('-' = stdout)")
+    add_smoothing_options(parser)
+    parser.add_argument("--rts", action="store_true", help="write the RTS baseline instead of the factor graph")
+    parser.add_argument("--quiet", action="store_true", help="no summary line on stderr")
+
+
+def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared with ``droneshield track --smooth`` and ``droneshield calibrate``."""
+    parser.add_argument("--robust", default="huber", choices=["huber", "cauchy", "none"],
+                        help="robust kernel on each detection (default huber)")
+    parser.add_argument("--q-mps2", type=float, default=2.0,
+                        help="constant-velocity acceleration noise spectral density, m^2/s^3 (default 2)")
+    parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
+    parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
+
+
+def read_inputs(args, need_tracks: bool = True):
+    """(site, detections, tracks, number of bad lines), every bad line printed to stderr."""
+    from droneshield.core import formats
+
+    site = formats.read_site(args.site)
+    bad = 0
+    dr = formats.read_detections(args.detections, site=site)
+    for issue in dr.issues:
+        print(str(issue), file=sys.stderr)
+    bad += len(dr.issues)
+    tracks = []
+    if need_tracks:
+        tr = formats.read_tracks(args.tracks, site=site)
+        for issue in tr.issues:
+            print(str(issue), file=sys.stderr)
+        bad += len(tr.issues)
+        tracks = tr.records
+    return site, dr.records, tracks, bad
+
+
+def _check(args):
+    if not (args.q_mps2 > 0):
+        raise ValueError(f"--q-mps2 must be > 0, got {args.q_mps2}")
+    if args.max_iterations < 1:
+        raise ValueError(f"--max-iterations must be >= 1, got {args.max_iterations}")
+    if not (args.time_limit_s > 0):
+        raise ValueError(f"--time-limit-s must be > 0, got {args.time_limit_s}")
+
+
+def smooth_rows(site, detections, tracks, args):
+    """(rows, issues, summary dict) of the factor-graph smoother with the command's options."""
+    from droneshield.tracking.motion import ConstantVelocity
+    from droneshield.tracking.smoothing import smooth_tracks
+
+    rep = smooth_tracks(site, detections, tracks, motion=ConstantVelocity(args.q_mps2), kernel=args.robust,
+                        max_iterations=args.max_iterations, time_limit_s=args.time_limit_s)
+    n_ok = sum(1 for r in rep.results.values() if r.smoothed)
+    summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
+               "iterations": {str(k): r.solve.iterations for k, r in rep.results.items() if r.solve is not None},
+               "issues": len(rep.issues)}
+    return rep.tracks, rep.issues, summary
+
+
+def run(args: argparse.Namespace) -> int:
+    from droneshield.core import formats
+
+    _check(args)
+    site, dets, tracks, bad = read_inputs(args)
+    if args.rts:
+        from droneshield.tracking.motion import ConstantVelocity
+        from droneshield.tracking.smoothing import rts_smooth_tracks
+
+        rows, issues = rts_smooth_tracks(tracks, ConstantVelocity(args.q_mps2)), []
+        summary = {"tracks": len({r.track for r in tracks}), "method": "rts"}
+    else:
+        rows, issues, summary = smooth_rows(site, dets, tracks, args)
+    for issue in issues:
+        print(f"droneshield smooth: {issue}", file=sys.stderr)
+    formats.write_tracks(args.out, rows)
+    if not args.quiet:
+        summary["bad_lines"] = bad
+        print("droneshield smooth: " + json.dumps(summary, sort_keys=True), file=sys.stderr)
+    return 1 if bad or summary.get("not_smoothed") else 0

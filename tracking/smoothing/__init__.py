@@ -1,0 +1,48 @@
+"""Factor-graph smoothing and self-calibration with GTSAM (issue 4).
+
+Frame and units: ENU metres about the site origin, m/s, seconds; angles in
+degrees at the API, radians inside the factors.
+
+* :func:`smooth_tracks` / :func:`smooth_track` — per-track batch smoothing of a
+  recorded ``tracks.jsonl`` against the detections it used (:mod:`.batch`).
+* :class:`FixedLagSmoother` — online fixed-lag smoothing (:mod:`.fixed_lag`).
+* :func:`calibrate_sensors` — per-sensor azimuth bias / position error (:mod:`.calibration`).
+* :func:`locate_emitter` — static pilot emitter from RF bearings (:mod:`.emitter`).
+* :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
+"""
+from .batch import (
+    SmoothedTrack,
+    SmoothingIssue,
+    SmoothingReport,
+    smooth_track,
+    smooth_tracks,
+)
+from .calibration import (
+    CalibrationResult,
+    SensorCalibration,
+    calibrate_sensors,
+    corrected_site,
+)
+from .emitter import EmitterEstimate, error_ellipse, locate_emitter
+from .engine import LeastSquaresProblem
+from .fixed_lag import FixedLagSmoother
+from .rts import rts_smooth, rts_smooth_tracks
+
+__all__ = [
+    "CalibrationResult",
+    "EmitterEstimate",
+    "FixedLagSmoother",
+    "LeastSquaresProblem",
+    "SensorCalibration",
+    "SmoothedTrack",
+    "SmoothingIssue",
+    "SmoothingReport",
+    "calibrate_sensors",
+    "corrected_site",
+    "error_ellipse",
+    "locate_emitter",
+    "rts_smooth",
+    "rts_smooth_tracks",
+    "smooth_track",
+    "smooth_tracks",
+]

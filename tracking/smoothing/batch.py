@@ -1,0 +1,329 @@
+r"""Per-track batch smoothing: a factor graph over every update of a recorded track.
+
+What is estimated: the 6-D ENU state ``[e, n, u, ve, vn, vu]`` (m, m/s) of a
+track at every time it was updated (each snapshot time of ``tracks.jsonl``
+and each time of a detection it used). What constrains it:
+
+* a weak prior on the first state (the tracker's first snapshot, its
+  covariance inflated by ``prior_inflation`` so the detections are not counted
+  twice in effect);
+* a motion factor between consecutive states (:func:`factors.motion_rows`:
+  exact discrete white-noise acceleration, or any 6-D linear motion model);
+* one measurement factor for every detection id the track's snapshots list,
+  of every kind (azimuth, az/el, az/el/range, camera pixel, ADS-B position,
+  acoustic with the propagation delay), through the tracker's own models, with
+  a robust kernel (Huber by default, Cauchy optional) against multipath and
+  outlier bearings.
+
+Solved by Levenberg–Marquardt with iteration and wall-clock limits
+(:class:`engine.LeastSquaresProblem`); the marginal covariance of every state
+comes from GTSAM's ``Marginals``. Output rows are :class:`TrackState` at the
+snapshot times, same track id, detections and sensors, with
+``extra["smoothed"] = True``.
+
+Bad input never raises: a track with fewer than two usable detections, an id
+that is in no detections file, an unknown sensor, a detection its sensor's
+model cannot use, or a geometry that leaves the state unobservable (all
+bearings parallel) each give a :class:`SmoothingIssue`; the track's filter
+rows are then passed through unchanged and the other tracks are smoothed.
+"""
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from droneshield.core.types import Detection, Site, TrackState
+
+from ..measurements import measurement_for
+from ..motion import ConstantVelocity
+from .engine import KERNELS, LeastSquaresProblem, SolveResult
+from .factors import motion_rows
+
+__all__ = [
+    "MERGE_TOL_S",
+    "SmoothedTrack",
+    "SmoothingIssue",
+    "SmoothingReport",
+    "TrackGraph",
+    "add_track_graph",
+    "smooth_track",
+    "smooth_tracks",
+]
+
+#: detections closer in time than this share one state variable (s)
+MERGE_TOL_S = 1e-6
+
+
+@dataclass(frozen=True)
+class SmoothingIssue:
+    """Something the smoother could not use; ``str()`` is one line naming track, detection, sensor."""
+
+    message: str
+    track: Any = None
+    detection: Any = None
+    sensor: str | None = None
+
+    def __str__(self) -> str:
+        where = []
+        if self.track is not None:
+            where.append(f"track {self.track}")
+        if self.sensor is not None:
+            where.append(f"sensor {self.sensor}")
+        if self.detection is not None:
+            where.append(f"detection {self.detection!r}")
+        return (": ".join([", ".join(where), self.message]) if where else self.message)
+
+
+@dataclass(frozen=True)
+class SmoothedTrack:
+    """One track's smoothed rows (or its filter rows when ``smoothed`` is False) and solver outcome."""
+
+    track: Any
+    states: list[TrackState]
+    smoothed: bool
+    solve: SolveResult | None = None
+    n_detections: int = 0
+    issues: tuple = ()
+
+
+@dataclass(frozen=True)
+class SmoothingReport:
+    """All tracks: rows in input order per track, per-track results, every issue."""
+
+    tracks: list[TrackState]
+    results: dict[Any, SmoothedTrack]
+    issues: list[SmoothingIssue] = field(default_factory=list)
+
+
+@dataclass
+class TrackGraph:
+    """Variables one track added to a :class:`LeastSquaresProblem`.
+
+    ``state_vars`` (K,) variable index of each state time ``t_s`` (K,);
+    ``snap_vars`` (S,) the variable of each snapshot (in ``snaps`` order).
+    """
+
+    track: Any
+    t_s: np.ndarray
+    state_vars: np.ndarray
+    snaps: list[TrackState]
+    snap_vars: np.ndarray
+    n_detections: int
+    sensors_used: set
+    issues: list[SmoothingIssue]
+
+
+def _spd(P: np.ndarray, floor: float = 1e-6) -> np.ndarray:
+    P = 0.5 * (P + P.T)
+    w, V = np.linalg.eigh(P)
+    return (V * np.maximum(w, floor)) @ V.T
+
+
+def _detection_index(detections: Iterable[Detection]) -> dict[Any, Detection]:
+    return {d.id: d for d in detections}
+
+
+def _initial_states(snaps: Sequence[TrackState], t_s: np.ndarray) -> np.ndarray:
+    """Filter state propagated (constant velocity) from the nearest earlier snapshot (or the first)."""
+    ts = np.array([s.t for s in snaps])
+    X = np.array([s.state for s in snaps])
+    j = np.clip(np.searchsorted(ts, t_s, side="right") - 1, 0, len(ts) - 1)
+    out = X[j].copy()
+    out[:, :3] += (t_s - ts[j])[:, None] * out[:, 3:]
+    return out
+
+
+def add_track_graph(
+    problem: LeastSquaresProblem,
+    site: Site,
+    snaps: Sequence[TrackState],
+    det_by_id: Mapping[Any, Detection],
+    motion=None,
+    kernel: str = "huber",
+    prior_inflation: float = 100.0,
+    bias_vars: Mapping[str, int] | None = None,
+    offset_vars: Mapping[str, int] | None = None,
+) -> TrackGraph | None:
+    """Add one track's states and factors to ``problem``; None (with issues) when nothing can be smoothed.
+
+    ``snaps``: the track's rows sorted by time (ENU m, m/s, s). ``bias_vars``
+    / ``offset_vars``: sensor id -> shared azimuth-bias (1-D, rad) or position
+    offset (3-D, m) variables (calibration); sensors without one use their
+    nominal values.
+    """
+    motion = ConstantVelocity() if motion is None else motion
+    track = snaps[0].track
+    issues: list[SmoothingIssue] = []
+    sensors = site.sensors_by_id()
+    dets: list[Detection] = []
+    seen = set()
+    for s in snaps:
+        for did in s.detections:
+            if did in seen:
+                continue
+            seen.add(did)
+            d = det_by_id.get(did)
+            if d is None:
+                issues.append(SmoothingIssue("detection id not found in the detections file", track, did))
+                continue
+            if d.sensor not in sensors:
+                issues.append(SmoothingIssue("unknown sensor", track, did, d.sensor))
+                continue
+            if not np.isfinite(float(d.t)):
+                issues.append(SmoothingIssue("detection time is not finite", track, did, d.sensor))
+                continue
+            dets.append(d)
+    if len(dets) < 2:
+        issues.append(SmoothingIssue(f"only {len(dets)} usable detection(s): nothing to smooth, filter rows kept", track))
+        return TrackGraph(track, np.zeros(0), np.zeros(0, np.int64), list(snaps), np.zeros(0, np.int64), len(dets), set(), issues)
+
+    # state times: every snapshot and every detection, merged within MERGE_TOL_S
+    times = np.unique(np.concatenate([[s.t for s in snaps], [float(d.t) for d in dets]]))
+    keep = np.concatenate([[True], np.diff(times) > MERGE_TOL_S])
+    t_s = times[keep]
+
+    def var_of(t):
+        return np.clip(np.searchsorted(t_s, np.asarray(t) + MERGE_TOL_S, side="right") - 1, 0, len(t_s) - 1)
+
+    x0 = _initial_states(snaps, t_s)
+    vars_ = problem.add_variables(x0)
+    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    problem.add_prior(vars_[var_of([snaps[0].t])], snaps[0].state[None], P0[None])
+    if len(t_s) > 1:
+        Aa, Ab = motion_rows(motion, np.diff(t_s))
+        problem.add_linear(vars_[:-1], Aa, np.zeros((len(t_s) - 1, 6)), vars_[1:], Ab)
+
+    by_sensor: dict[str, list[Detection]] = defaultdict(list)
+    for d in dets:
+        by_sensor[d.sensor].append(d)
+    n_used = 0
+    used_sensors = set()
+    for sid, group in by_sensor.items():
+        sensor = sensors[sid]
+        try:
+            model, z = measurement_for(sensor, group)
+            good = group
+        except ValueError:
+            # find the offending detections one by one; keep the rest
+            good = []
+            for d in group:
+                try:
+                    measurement_for(sensor, [d])
+                    good.append(d)
+                except ValueError as exc:
+                    issues.append(SmoothingIssue(str(exc), track, d.id, sid))
+            if not good:
+                continue
+            model, z = measurement_for(sensor, good)
+        tv = vars_[var_of([float(d.t) for d in good])]
+        bias = None
+        if bias_vars is not None and sid in bias_vars:
+            bias = bias_vars[sid]
+        offset = None
+        if offset_vars is not None and sid in offset_vars:
+            offset = offset_vars[sid]
+        problem.add_measurements(model, z, tv, kernel=kernel, bias_var=bias, offset_var=offset, tag=(track, sid))
+        n_used += len(good)
+        used_sensors.add(sid)
+    if n_used < 2:
+        issues.append(SmoothingIssue(f"only {n_used} usable detection(s): nothing to smooth, filter rows kept", track))
+    snap_vars = vars_[var_of([s.t for s in snaps])]
+    return TrackGraph(track, t_s, vars_, list(snaps), snap_vars, n_used, used_sensors, issues)
+
+
+def _rows(graph: TrackGraph, X: np.ndarray, P: np.ndarray, var_pos: Mapping[int, int]) -> list[TrackState]:
+    out = []
+    for s, v in zip(graph.snaps, graph.snap_vars):
+        i = var_pos[int(v)]
+        extra = dict(s.extra)
+        extra["smoothed"] = True
+        out.append(replace(
+            s,
+            position=tuple(float(a) for a in X[i, :3]),
+            velocity=tuple(float(a) for a in X[i, 3:6]),
+            covariance=tuple(tuple(float(a) for a in row) for row in _spd(P[i], 1e-12)),
+            extra=extra,
+        ))
+    return out
+
+
+def smooth_track(
+    site: Site,
+    snaps: Sequence[TrackState],
+    det_by_id: Mapping[Any, Detection],
+    motion=None,
+    kernel: str = "huber",
+    max_iterations: int = 30,
+    time_limit_s: float = 30.0,
+    prior_inflation: float = 100.0,
+) -> SmoothedTrack:
+    """Smooth one track (its rows, any order) against the detections it used; never raises on bad data."""
+    if kernel not in KERNELS:
+        raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
+    snaps = sorted(snaps, key=lambda s: s.t)
+    track = snaps[0].track
+    problem = LeastSquaresProblem()
+    graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation)
+    if graph.n_detections < 2:
+        return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
+    result = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+    issues = list(graph.issues)
+    if result.stop == "time_limit":
+        issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached after {result.iterations} iterations; "
+                                     "best estimate so far kept", track))
+    try:
+        P = problem.marginals(result.x, graph.state_vars)
+        ok = np.all(np.isfinite(P)) and np.all(np.linalg.eigvalsh(0.5 * (P + np.swapaxes(P, 1, 2))) > 0)
+        if not ok:
+            raise ValueError("marginal covariances are not positive definite")
+    except ValueError as exc:
+        issues.append(SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track))
+        return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
+    X = problem.value(result.x, graph.state_vars)
+    var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
+    return SmoothedTrack(track, _rows(graph, X, P, var_pos), True, result, graph.n_detections, tuple(issues))
+
+
+def smooth_tracks(
+    site: Site,
+    detections: Iterable[Detection],
+    tracks: Iterable[TrackState],
+    motion=None,
+    kernel: str = "huber",
+    max_iterations: int = 30,
+    time_limit_s: float = 30.0,
+    total_time_limit_s: float | None = None,
+    prior_inflation: float = 100.0,
+) -> SmoothingReport:
+    """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
+
+    Rows with status ``deleted`` are passed through. Output keeps the input
+    row order. ``total_time_limit_s`` bounds the whole run: tracks left when
+    it is spent keep their filter rows (with an issue each).
+    """
+    det_by_id = _detection_index(detections)
+    rows = list(tracks)
+    per_track: dict[Any, list[int]] = defaultdict(list)
+    for i, r in enumerate(rows):
+        if r.status != "deleted":
+            per_track[r.track].append(i)
+    out = list(rows)
+    results: dict[Any, SmoothedTrack] = {}
+    issues: list[SmoothingIssue] = []
+    start = time.perf_counter()
+    for track, idx in per_track.items():
+        if total_time_limit_s is not None and time.perf_counter() - start > total_time_limit_s:
+            issues.append(SmoothingIssue(f"total time limit {total_time_limit_s:g} s spent: filter rows kept", track))
+            continue
+        order = sorted(idx, key=lambda i: rows[i].t)
+        res = smooth_track(site, [rows[i] for i in order], det_by_id, motion, kernel, max_iterations,
+                           time_limit_s, prior_inflation)
+        results[track] = res
+        issues.extend(res.issues)
+        for i, s in zip(order, res.states):
+            out[i] = s
+    return SmoothingReport(out, results, issues)
