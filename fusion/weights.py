@@ -147,6 +147,8 @@ def map_weights(
     w_var = cp.Variable(4, nonneg=True)
     grad = cp.Parameter(4)  # gradient of the linearised -log(s.w) terms; a parameter so cvxpy compiles once
     w_cur = _prior_mode(alpha)
+    if partial.any():
+        w_cur = _warm_start(values, available, y, alpha, eps, w_cur)
     obj = sum(float(alpha[k] - 1.0) * cp.log(w_var[k]) for k in range(4) if alpha[k] > 1.0 + 1e-12)
     pos, neg = y == 1, y == 0
     if pos.any():
@@ -181,6 +183,23 @@ def map_weights(
         if step < tol_w or lp <= best - 1e-12:
             break
     return w_cur, it
+
+
+def _warm_start(values, available, y, alpha, eps, w0) -> np.ndarray:
+    """A start for the convex-concave procedure: a quasi-Newton maximum of the log posterior on
+    ALR coordinates (interior only; the CCP that follows can still move onto the boundary)."""
+    from scipy.optimize import minimize
+
+    w0 = np.clip(w0, 1e-3, None)
+    w0 = w0 / w0.sum()
+
+    def f(z):
+        v = float(log_posterior(_alr_to_w(z), values, available, y, alpha, eps))
+        return -v if np.isfinite(v) else 1e300
+
+    res = minimize(f, np.log(w0[:3] / w0[3]), method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6})
+    w = _alr_to_w(res.x)
+    return w if f(res.x) <= f(np.log(w0[:3] / w0[3])) else w0
 
 
 def _prior_mode(alpha: np.ndarray) -> np.ndarray:
