@@ -44,11 +44,29 @@ __all__ = [
     "LeastSquaresProblem",
     "SolveResult",
     "robust_loss",
+    "default_threshold",
     "robust_weight",
 ]
 
-#: default tuning constants (95% efficiency at the Gaussian)
+#: tuning constants of the 1-D kernels (95% efficiency at the Gaussian)
 KERNELS = {"none": None, "huber": 1.345, "cauchy": 2.3849}
+
+
+def default_threshold(kernel: str, dim: int = 1) -> Optional[float]:
+    """Kernel threshold on the whitened norm of a ``dim``-D residual.
+
+    The 1-D constants above applied to the norm of a 2-D or 3-D residual would
+    down-weight 40% of perfectly good detections (the norm is chi-distributed);
+    so the threshold is scaled to the same tail probability:
+    ``k_d = k_1 * sqrt(chi2.ppf(0.95, d)) / 1.96`` (for d = 1 it is ``k_1``).
+    """
+    from scipy.stats import chi2
+
+    if kernel == "none":
+        return None
+    if kernel not in KERNELS:
+        raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
+    return KERNELS[kernel] * float(np.sqrt(chi2.ppf(0.95, int(dim)))) / float(np.sqrt(chi2.ppf(0.95, 1)))
 
 #: models whose component 0 is a compass azimuth (so an azimuth bias adds to it)
 BIAS_CAPABLE = (
@@ -72,12 +90,12 @@ def _unit(d: int):
     return m
 
 
-def robust_weight(e: np.ndarray, kernel: str, k: float | None = None) -> np.ndarray:
-    """IRLS weight of whitened residual norms ``e`` (dimensionless) for ``kernel``."""
+def robust_weight(e: np.ndarray, kernel: str, k: float | None = None, dim: int = 1) -> np.ndarray:
+    """IRLS weight of whitened residual norms ``e`` (dimensionless) of ``dim``-D residuals."""
     e = np.abs(np.asarray(e, dtype=float))
     if kernel == "none":
         return np.ones_like(e)
-    k = KERNELS[kernel] if k is None else float(k)
+    k = default_threshold(kernel, dim) if k is None else float(k)
     if kernel == "huber":
         return np.where(e <= k, 1.0, k / np.maximum(e, 1e-300))
     if kernel == "cauchy":
@@ -85,12 +103,12 @@ def robust_weight(e: np.ndarray, kernel: str, k: float | None = None) -> np.ndar
     raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
 
 
-def robust_loss(e: np.ndarray, kernel: str, k: float | None = None) -> np.ndarray:
-    """Robust cost rho(e) of whitened residual norms (the Gaussian cost is e^2/2)."""
+def robust_loss(e: np.ndarray, kernel: str, k: float | None = None, dim: int = 1) -> np.ndarray:
+    """Robust cost rho(e) of whitened residual norms of ``dim``-D residuals (the Gaussian cost is e^2/2)."""
     e = np.abs(np.asarray(e, dtype=float))
     if kernel == "none":
         return 0.5 * e * e
-    k = KERNELS[kernel] if k is None else float(k)
+    k = default_threshold(kernel, dim) if k is None else float(k)
     if kernel == "huber":
         return np.where(e <= k, 0.5 * e * e, k * e - 0.5 * k * k)
     if kernel == "cauchy":
@@ -261,7 +279,7 @@ class LeastSquaresProblem:
             zhat[:, 0] += self.value(x, g.bias_var)[:, 0]
         r = g.model.residual(g.z, zhat) * g.inv_sigma  # whitened z - h
         e = np.linalg.norm(r, axis=1)
-        w = robust_weight(e, g.kernel, g.k)
+        w = robust_weight(e, g.kernel, g.k, g.model.dim)
         if not jac:
             return r, e, w, None
         J = np.asarray(g.model.jacobian(X), dtype=float) * g.inv_sigma[:, :, None]
@@ -284,7 +302,7 @@ class LeastSquaresProblem:
             c += 0.5 * float(np.sum(res * res))
         for g in self._groups:
             _, e, _, _ = self._group_eval(g, x, jac=False)
-            c += float(np.sum(robust_loss(e, g.kernel, g.k)))
+            c += float(np.sum(robust_loss(e, g.kernel, g.k, g.model.dim)))
         return c
 
     def group_residuals(self, x: np.ndarray):

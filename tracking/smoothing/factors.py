@@ -31,7 +31,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from .engine import KERNELS
+from .engine import KERNELS, default_threshold
 
 __all__ = [
     "linearised_measurement_factor",
@@ -75,7 +75,9 @@ def noise_model(sigmas, kernel: str = "huber", k: float | None = None):
     base = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigmas, dtype=float))
     if kernel == "none":
         return base
-    k = KERNELS[kernel] if k is None else float(k)
+    if kernel not in KERNELS:
+        raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
+    k = default_threshold(kernel, len(np.atleast_1d(sigmas))) if k is None else float(k)
     if kernel == "huber":
         est = gtsam.noiseModel.mEstimator.Huber.Create(k)
     elif kernel == "cauchy":
@@ -132,7 +134,7 @@ def linearised_measurement_factor(model, z, key: int, x_lin: np.ndarray, kernel:
     sig = np.sqrt(np.diag(np.broadcast_to(model.R(), (1, dim, dim))[0]))
     r = model.residual(z, model.h(x))[0] / sig
     J = np.asarray(model.jacobian(x), dtype=float)[0] / sig[:, None]
-    sw = np.sqrt(robust_weight(np.linalg.norm(r), kernel))
+    sw = np.sqrt(robust_weight(np.linalg.norm(r), kernel, dim=dim))
     # error(x) = J (x - x_lin) - r  ->  JacobianFactor on x with b = J x_lin + r (linearisation point zero)
     jf = gtsam.JacobianFactor(int(key), np.ascontiguousarray(J * sw), (J @ x[0] + r) * sw, gtsam.noiseModel.Unit.Create(dim))
     zero = gtsam.Values()

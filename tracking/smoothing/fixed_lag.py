@@ -167,7 +167,7 @@ class FixedLagSmoother:
             sig = np.sqrt(np.einsum("nii->ni", R))
             r = model.residual(z, model.h(X)) / sig
             J = np.asarray(model.jacobian(X), dtype=float) / sig[:, :, None]
-            sw = np.sqrt(robust_weight(np.linalg.norm(r, axis=1), self.kernel))
+            sw = np.sqrt(robust_weight(np.linalg.norm(r, axis=1), self.kernel, dim=model.dim))
             A = J * sw[:, None, None]
             b = (np.einsum("nij,nj->ni", J, X) + r) * sw[:, None]
             unit = self._unit(model.dim)
