@@ -79,6 +79,15 @@ def run(args) -> int:
     scores = evaluate_tracks(truth, confirmed)
     metrics = scores.summary()
     report["metrics"] = metrics
+
+    # 4. Assess (fusion layer): threat, alert level and the operator's alert timeline -------------
+    from droneshield.fusion.assess import alert_timeline, assess_tracks
+
+    alert_events: list = []
+    assessments = assess_tracks(sim.site, snapshots, sim.detections, events=alert_events)
+    formats.write_assessments(os.path.join(args.out, "assessments.jsonl"), assessments)
+    report["alerts"] = [{"t": e.t, "track": e.track, "level": e.level, "action": e.operator_action}
+                        for e in alert_events]
     if text:
         _section("Tracking")
         print(f"confirmed tracks: {n_tracks}   snapshots written: {len(snapshots)}   time: {track_s:.2f} s")
@@ -93,7 +102,10 @@ def run(args) -> int:
                 print(f"  {k:<14} {v:.3f}" if isinstance(v, float) else f"  {k:<14} {v}")
         lo, hi = metrics["nees_interval_95"]
         print(f"  (NEES 6-D, 95% interval [{lo:.2f}, {hi:.2f}] over {metrics['nees_samples']} samples)")
-        print(f"\nfiles: {args.out}/site.json detections.jsonl truth.jsonl tracks.jsonl")
+        _section("Operator alert timeline (time, track, level, recommended action)")
+        for line in alert_timeline(alert_events):
+            print("  " + line)
+        print(f"\nfiles: {args.out}/site.json detections.jsonl truth.jsonl tracks.jsonl assessments.jsonl")
     else:
         json.dump(report, sys.stdout, default=float)
         print()
