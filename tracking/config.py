@@ -135,7 +135,7 @@ class TrackerConfig:
     spatial_gate: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
-    merge_probability: float = 0.9
+    merge_probability: float = 0.0
     merge_radius_m: float = 50.0
 
     def __post_init__(self):

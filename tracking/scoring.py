@@ -22,7 +22,7 @@ Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
   it); it is **dropped** when N opportunities have passed without
   confirmation, or after ``tentative_max_coast_s`` without an update;
 * a confirmed track is **deleted** after ``max_misses`` consecutive misses
-  by one of the sensors that have detected it, after ``max_coast_s`` without
+  by every sensor that has detected it, after ``max_coast_s`` without
   any update, when ``llr`` falls ``llr_drop`` below ``llr_max``, or when its
   horizontal position sigma exceeds ``max_position_sigma_m`` (any track).
 

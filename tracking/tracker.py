@@ -843,14 +843,16 @@ class Tracker:
         self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
 
     def _lost_count(self, c) -> np.ndarray:
-        """Consecutive misses: the most among the sensors that have detected the track.
+        """Consecutive misses: the fewest among the sensors that have detected the track.
 
-        (A hit by an imprecise sensor whose gate is full of other targets must not
-        keep alive a track its precise sensor has lost.)"""
+        A track is lost when every sensor that has seen it has lost it; tracks kept
+        alive only by imprecise sensors grow vague and go by ``max_position_sigma_m``."""
         if not self._n_sensors or not len(c["smask"]):
             return np.zeros(len(c["smask"]), np.int64)
         seen = ((c["smask"][:, None] >> np.arange(self._n_sensors, dtype=np.uint64)[None]) & np.uint64(1)) != 0
-        return np.where(seen, c["smiss"], 0).max(axis=1).astype(np.int64)
+        big = np.iinfo(np.int64).max
+        m = np.where(seen, c["smiss"], big).min(axis=1)
+        return np.where(m == big, 0, m).astype(np.int64)
 
     def _sensor_bits(self, dets) -> int:
         bits = 0
