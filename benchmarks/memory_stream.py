@@ -100,14 +100,14 @@ def main(argv=None) -> int:
             a = time.perf_counter()
             out.extend(tracker.process(batch))
             t_proc += time.perf_counter() - a
-        if c == n_chunks - 1:
-            last = (C.truth_states(traj, ids, t_offset_s=t0), out)
-        del traj, dets
-        if t0 + dur >= next_sample - 1e-9:
+        if t0 + dur >= next_sample - 1e-9 or c == n_chunks - 1:
             gc.collect()
             samples.append({"t_s": t0 + dur, "rss_mib": C.rss_mib(), "n_tracks": int(tracker.n_tracks),
                             "n_confirmed": len(tracker.tracks("confirmed"))})
             next_sample += args.sample_every_s
+        if c == n_chunks - 1:  # kept after the last RSS sample: only to score the last chunk
+            last = (C.truth_states(traj, ids, t_offset_s=t0), out)
+        del traj, dets
     truth, snaps = last
     g = evaluate_tracks(truth, snaps).summary()
     start, end = samples[0]["rss_mib"], samples[-1]["rss_mib"]
@@ -121,6 +121,7 @@ def main(argv=None) -> int:
         "rss_start_mib": start,
         "rss_end_mib": end,
         "rss_growth_mib": end - start,
+        "rss_growth_after_first_sample_period_mib": end - samples[min(1, len(samples) - 1)]["rss_mib"],
         "rss_max_mib": max(s["rss_mib"] for s in samples),
         "flat": abs(end - start) <= args.flat_mib,
         "flat_threshold_mib": args.flat_mib,
