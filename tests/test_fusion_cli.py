@@ -109,3 +109,32 @@ def test_prior_strength_below_the_concavity_bound_is_refused(tmp_path, capsys):
     _incidents(inc, [{"evidence": {"rf": 0.5, "acoustic": 0.5, "visual": 0.5, "context": 0.5}, "outcome": 1}])
     assert main(["fusion", "learn", "--incidents", inc, "--out", str(tmp_path / "w.json"), "--prior-strength", "4"]) == 1
     assert ">= 1" in capsys.readouterr().err
+
+
+def test_evaluate_assessments_prints_auc_tpr_at_far_and_the_ablation_table(tmp_path, capsys):
+    from droneshield.core.types import Assessment, TruthState
+
+    dets, snaps, rows, truth = [], [], [], []
+    for k in range(8):  # tracks 0-3 drones (high R), 4-7 birds (low R)
+        drone = k < 4
+        tid = f"{'D' if drone else 'B'}{k}"
+        truth.append(TruthState(0.0, tid, (0.0, 100.0 * k, 50.0), (0.0, 0.0, 0.0), kind="drone" if drone else "bird",
+                                intent="ATTACK_VECTOR" if drone else None))
+        dets.append(Detection(0.0, "rf1", f"d{k}", confidence=0.9, az_deg=0.0, extra={"truth_id": tid}))
+        snaps.append(TrackState(0.0, k, "confirmed", (0.0, 100.0 * k, 50.0), (0.0, 0.0, 0.0), COV, (f"d{k}",), ("rf1",)))
+        r = (0.7 + 0.05 * k) if drone else (0.1 + 0.05 * k)
+        rows.append(Assessment(0.0, k, r, "HIGH" if drone else "BASELINE",
+                               {"rf": r, "acoustic": None, "visual": None, "context": 0.1}))
+    p = {n: str(tmp_path / n) for n in ("truth.jsonl", "detections.jsonl", "tracks.jsonl", "assessments.jsonl")}
+    formats.write_truth(p["truth.jsonl"], truth)
+    formats.write_detections(p["detections.jsonl"], dets)
+    formats.write_tracks(p["tracks.jsonl"], snaps)
+    formats.write_assessments(p["assessments.jsonl"], rows)
+    roc = str(tmp_path / "roc.png")
+    assert main(["evaluate", "--truth", p["truth.jsonl"], "--tracks", p["tracks.jsonl"], "--detections",
+                 p["detections.jsonl"], "--assessments", p["assessments.jsonl"], "--roc-plot", roc, "--no-cv"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["auc"] == 1.0 and out["n_assessed_tracks"] == 8  # drones' R all above the birds'
+    assert set(out["tpr_at_far"]) == {"0.01", "0.05", "0.10"}
+    assert [r["configuration"] for r in out["ablation"]][-1] == "Full fusion"
+    assert Path(roc).stat().st_size > 1000

@@ -449,13 +449,13 @@ def evaluate_assessments(assessments, tracks, detections, truth, task: str = "de
     Keys: ``auc``, ``tpr_at_far`` {"0.01","0.05","0.10"}, ``accuracy``, ``far``
     (full fusion at the default threshold), ``ablation`` (Table VI-B rows),
     ``deployments`` (D-I), ``weight_sensitivity`` (D-II), ``mcnemar``,
-    ``cross_validation`` (Eq. C.1 intervals), ``n_tracks``/``n_positive``,
+    ``cross_validation`` (Eq. C.1 intervals), ``n_assessed_tracks``/``n_positive``,
     ``roc_plot`` (path, when written).
     """
     assessments = list(assessments)
     labels = label_tracks(tracks, detections, truth)
     ts = make_trackset(assessments, labels, task)
-    out: dict[str, Any] = {"task": task, "n_tracks": len(ts.labels), "n_positive": int(ts.labels.sum())}
+    out: dict[str, Any] = {"task": task, "n_assessed_tracks": len(ts.labels), "n_positive": int(ts.labels.sum())}
     if len(ts.labels) == 0 or ts.labels.min() == ts.labels.max():
         out["error"] = "need tracks of both classes to score assessments"
         return out
