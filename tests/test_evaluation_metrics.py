@@ -358,3 +358,17 @@ def test_acoustic_array_bounds_a_static_point_like_an_azel_sensor():
     rf = Sensor(id="r", type="rf", position=(0, 0, 2), sigma_az_deg=2.0, sigma_el_deg=3.0, max_range_m=2000)
     p = [[300.0, 400.0, 80.0]]
     assert position_jacobian(ac, p) == pytest.approx(position_jacobian(rf, p), rel=1e-9, abs=1e-15)
+
+
+def test_evaluate_cli_step_subsamples_the_evaluation_times(tmp_path, capsys):
+    import json
+
+    from droneshield.cli import main
+
+    _write_case(tmp_path)
+    rc = main(["evaluate", "--truth", str(tmp_path / "truth.jsonl"), "--tracks", str(tmp_path / "tracks.jsonl"),
+               "--step-s", "2"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["n_steps"] == 3  # t = 0, 2, 4
+    assert out["rmse_m"] == pytest.approx(4.0)

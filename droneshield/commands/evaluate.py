@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-age-s", type=float, default=2.0, help="a track with no snapshot for longer is not reported (default 2)"
     )
+    parser.add_argument(
+        "--step-s", type=float, default=None, help="evaluate every STEP seconds (default: at every truth time)"
+    )
     parser.add_argument("--kinds", default=None, help="comma-separated truth kinds to score (e.g. drone); default all")
     # Assessments part (fusion engineer): droneshield.evaluation.fusion_metrics.evaluate_assessments_cli.
     parser.add_argument("--assessments", help="assessments.jsonl from `droneshield assess` (needs --tracks, --detections)")
@@ -47,8 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from droneshield.core import formats
 
-    if args.cutoff_m <= 0 or args.max_age_s < 0:
-        print("droneshield evaluate: error: --cutoff-m must be > 0 and --max-age-s >= 0", file=sys.stderr)
+    if args.cutoff_m <= 0 or args.max_age_s < 0 or (getattr(args, "step_s", None) is not None and args.step_s <= 0):
+        print("droneshield evaluate: error: --cutoff-m and --step-s must be > 0, --max-age-s >= 0", file=sys.stderr)
         return 2
     if args.tracks is None and getattr(args, "assessments", None) is None:
         print("droneshield evaluate: error: give --tracks (the file to score against --truth)", file=sys.stderr)
@@ -87,8 +90,16 @@ def _score_tracks(args, truth, tracks, site) -> dict:
 
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()] if args.kinds else None
     table = TruthTable.from_states(truth, kinds=kinds)
+    steps = None
+    if getattr(args, "step_s", None) and table.t_s.size:
+        steps = np.arange(table.t_s[0], table.t_s[-1] + 1e-9, args.step_s)
     scores = evaluate_tracks(
-        table, tracks, cutoff_m=args.cutoff_m, match_threshold_m=args.match_threshold_m, max_age_s=args.max_age_s
+        table,
+        tracks,
+        cutoff_m=args.cutoff_m,
+        match_threshold_m=args.match_threshold_m,
+        max_age_s=args.max_age_s,
+        eval_times_s=steps,
     )
     out = scores.summary()
     if site is not None:
