@@ -56,8 +56,11 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     "max_misses": 6,
     # ... or when no detection updated it for this long (covers silent sensors) ...
     "max_coast_s": 6.0,
-    # ... or when its LLR score falls this far below its running maximum.
-    "llr_drop": 20.0,
+    # ... or when its LLR score falls this far below its running maximum (a high-rate
+    # sensor's short run of misses costs ln(1 - PD) each, so keep this generous) ...
+    "llr_drop": 100.0,
+    # ... or below this absolute floor (no more likely a target than clutter).
+    "llr_floor": 0.0,
     # Tentative track: dropped when it can no longer reach M-of-N, or after this long without update.
     "tentative_max_coast_s": 3.0,
     # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped.
@@ -118,7 +121,7 @@ class TrackerConfig:
     target and the younger is dropped (0 disables).
     """
 
-    motion: Any = "cv"
+    motion: Any = "imm"
     filter: Any = "ekf"
     associator: Any = "gnn"
     initiator: Any = "auto"

@@ -23,7 +23,8 @@ Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
   confirmation, or after ``tentative_max_coast_s`` without an update;
 * a confirmed track is **deleted** after ``max_misses`` consecutive misses
   by every sensor that has detected it, after ``max_coast_s`` without
-  any update, when ``llr`` falls ``llr_drop`` below ``llr_max``, or when its
+  any update, when ``llr`` falls ``llr_drop`` below ``llr_max`` or below
+  ``llr_floor`` (no more likely a target than clutter), or when its
   horizontal position sigma exceeds ``max_position_sigma_m`` (any track).
 
 Opportunities: only a sensor that has detected the track before can miss it,
@@ -63,6 +64,7 @@ class ScoreRules:
     llr_drop: float = 20.0
     tentative_max_coast_s: float = 3.0
     max_position_sigma_m: float = 200.0
+    llr_floor: float = 0.0
 
     @classmethod
     def from_config(cls, confirm: Mapping, delete: Mapping) -> ScoreRules:
@@ -75,6 +77,7 @@ class ScoreRules:
             llr_drop=float(delete["llr_drop"]),
             tentative_max_coast_s=float(delete["tentative_max_coast_s"]),
             max_position_sigma_m=float(delete["max_position_sigma_m"]),
+            llr_floor=float(delete["llr_floor"]),
         )
 
     def birth_hits(self, n_detections: int) -> int:
@@ -102,4 +105,9 @@ class ScoreRules:
 
     def deletes_confirmed(self, misses: np.ndarray, t_since_update_s: np.ndarray, llr: np.ndarray, llr_max: np.ndarray) -> np.ndarray:
         """Bool: a confirmed track to delete (misses, coasting time or score drop)."""
-        return (misses >= self.max_misses) | (t_since_update_s > self.max_coast_s) | (llr < llr_max - self.llr_drop)
+        return (
+            (misses >= self.max_misses)
+            | (t_since_update_s > self.max_coast_s)
+            | (llr < llr_max - self.llr_drop)
+            | (llr < self.llr_floor)
+        )

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import bisect
 import copy
+import dataclasses
 import math
 import time
 from collections import deque
@@ -328,6 +329,7 @@ class Tracker:
         cfg = self.config
         out = []
         for d in dets:
+            d = self._with_enu_position(d)
             reason = self._check(d)
             if reason is None:
                 t = float(d.t)
@@ -350,6 +352,24 @@ class Tracker:
             out.append(d)
         self.stats["accepted"] += len(out)
         return out
+
+    def _with_enu_position(self, d):
+        """ADS-B reports given as lat/lon/alt get their ENU position about the site origin."""
+        if not isinstance(d, Detection) or d.position is not None or self.site.origin is None:
+            return d
+        s = self._sensors.get(d.sensor)
+        if s is None or s.type != "adsb" or d.lat is None or d.lon is None or d.alt_m is None:
+            return d
+        try:
+            lat, lon, alt = float(d.lat), float(d.lon), float(d.alt_m)
+        except (TypeError, ValueError):
+            return d
+        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 90:
+            return d
+        from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
+
+        p = geodetic_to_enu(lat, lon, alt, GeodeticOrigin(*self.site.origin))
+        return dataclasses.replace(d, position=tuple(float(v) for v in p))
 
     def _check(self, d) -> str | None:
         if not isinstance(d, Detection):
@@ -735,7 +755,7 @@ class Tracker:
             k = np.flatnonzero(kill)
             self.stats["deleted_misses"] += int(np.sum(c["misses"][k] >= rules.max_misses))
             self.stats["deleted_coast"] += int(np.sum(dt[k] > rules.max_coast_s))
-            self.stats["deleted_score"] += int(np.sum(c["llr"][k] < c["llr_max"][k] - rules.llr_drop))
+            self.stats["deleted_score"] += int(np.sum((c["llr"][k] < c["llr_max"][k] - rules.llr_drop) | (c["llr"][k] < rules.llr_floor)))
             self.stats["deleted_outside"] += int(np.sum(outside[k]))
             self.stats["deleted_vague"] += int(np.sum(vague[k]))
         drop |= self._duplicates(kill | drop)
