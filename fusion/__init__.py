@@ -22,7 +22,14 @@ evidence and scores probabilities in [0, 1]. This layer imports only
 from .alerts import LEVEL_INFO, LEVELS, PRESETS, AlertConfig, AlertEngine, alert_config
 from .assess import AlertEvent, alert_timeline, assess_tracks
 from .evidence import EvidenceBuilder, EvidenceConfig, TrackEvidence
-from .score import COMPONENTS, PAPER_WEIGHTS, EvidenceError, FusionWeights, fuse, fuse_arrays
+from .score import (
+    COMPONENTS,
+    PAPER_WEIGHTS,
+    EvidenceError,
+    FusionWeights,
+    fuse,
+    fuse_arrays,
+)
 
 __all__ = [
     "COMPONENTS",
