@@ -2,13 +2,17 @@
 from dataclasses import replace
 
 import numpy as np
-from scipy.stats import chi2
-
 from _smoothing_helpers import errors, passive_site, recording
 from droneshield.core.types import Detection, Sensor, Site
-from droneshield.evaluation.pcrlb import trajectory_pcrlb
 from droneshield.tracking.motion import ConstantVelocity
-from droneshield.tracking.smoothing import rts_smooth_tracks, smooth_track, smooth_tracks
+from droneshield.tracking.smoothing import (
+    rts_smooth_tracks,
+    smooth_track,
+    smooth_tracks,
+)
+from scipy.stats import chi2
+
+from droneshield.evaluation.pcrlb import trajectory_pcrlb
 
 Q = 1.0
 CV = ConstantVelocity(Q)

@@ -6,12 +6,16 @@ import sys
 import gtsam
 import numpy as np
 import pytest
-
 from droneshield.core.camera import Intrinsics
 from droneshield.core.types import Detection, Orientation, Sensor
 from droneshield.tracking.measurements import measurement_for
 from droneshield.tracking.motion import ConstantVelocity, CoordinatedTurn, NearHover
-from droneshield.tracking.smoothing.engine import LeastSquaresProblem, default_threshold, robust_loss, robust_weight
+from droneshield.tracking.smoothing.engine import (
+    LeastSquaresProblem,
+    default_threshold,
+    robust_loss,
+    robust_weight,
+)
 from droneshield.tracking.smoothing.factors import motion_rows, numeric_jacobian
 
 X = np.array([420.0, 610.0, 95.0, 7.0, -4.0, 1.5])

@@ -34,6 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="tracks.jsonl to write ('-' = stdout)")
     parser.add_argument("--config", default=None, help="tracker config, YAML or JSON (see docs/tracker.md)")
     parser.add_argument("--quiet", action="store_true", help="do not print the summary line on stderr")
+    parser.add_argument("--smooth", action="store_true",
+                        help="write factor-graph smoothed tracks instead (see `droneshield smooth`; holds the run in memory)")
+    from .smooth import add_smoothing_options
+
+    add_smoothing_options(parser)
 
 
 def _batches(items, stats):
@@ -69,11 +74,25 @@ def run(args: argparse.Namespace) -> int:
         src = sys.stdin if args.detections == "-" else stack.enter_context(open(args.detections, encoding="utf-8"))
         dst = sys.stdout if args.out == "-" else stack.enter_context(open(args.out, "w", encoding="utf-8"))
         items = formats.iter_detections(src, source=source, site=site)
+        kept_rows, kept_dets = [], []
         for batch in _batches(items, stats):
+            if args.smooth:
+                kept_dets.extend(batch)
+                kept_rows.extend(tracker.process(batch))
+                continue
             for snap in tracker.process(batch):
                 dst.write(dump_line(formats.track_to_dict(snap)) + "\n")
                 stats["written"] += 1
         tracker.flush()
+        if args.smooth:
+            from .smooth import smooth_rows
+
+            rows, issues, stats["smoothing"] = smooth_rows(site, kept_dets, kept_rows, args)
+            for issue in issues:
+                print(f"droneshield track --smooth: {issue}", file=sys.stderr)
+            for snap in rows:
+                dst.write(dump_line(formats.track_to_dict(snap)) + "\n")
+                stats["written"] += 1
         dst.flush()
     if not args.quiet:
         rejected = {k: v for k, v in tracker.stats.items() if k in REJECT_REASONS and v}
@@ -84,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
             "out_of_sequence": tracker.stats["out_of_sequence"],
             "tracks_confirmed": tracker.stats["tracks_confirmed"],
             "snapshots_written": stats["written"],
+            **({"smoothing": stats["smoothing"]} if "smoothing" in stats else {}),
             "scan_timing": tracker.timing_summary(),
         }
         print("droneshield track: " + json.dumps(summary, sort_keys=True), file=sys.stderr)

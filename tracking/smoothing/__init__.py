@@ -20,6 +20,7 @@ from .batch import (
 from .calibration import (
     CalibrationResult,
     SensorCalibration,
+    apply_calibration,
     calibrate_sensors,
     corrected_site,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "SmoothedTrack",
     "SmoothingIssue",
     "SmoothingReport",
+    "apply_calibration",
     "calibrate_sensors",
     "corrected_site",
     "error_ellipse",

@@ -78,8 +78,16 @@ def calibrate_sensors(
     reference: Sequence[str] = (),
     max_iterations: int = 40,
     time_limit_s: float = 60.0,
+    reject_mean_square: float | None = 4.0,
+    max_rejection_rounds: int = 3,
 ) -> CalibrationResult:
-    """Jointly estimate sensor biases (and offsets) with all track states (ENU m, s, deg)."""
+    """Jointly estimate sensor biases (and offsets) with all track states (ENU m, s, deg).
+
+    Tracks whose mean square whitened residual per measurement component
+    exceeds ``reject_mean_square`` (4: an RMS of two sigma, where a track that
+    fits has 1) are left out and the problem is solved again, up to
+    ``max_rejection_rounds`` times; each is reported. ``None`` keeps every track.
+    """
     dets = list(detections)
     det_by_id = {d.id: d for d in dets}
     rows = list(tracks)
@@ -94,33 +102,58 @@ def calibrate_sensors(
         if d is not None:
             counts[d.sensor] += 1
     issues: list[SmoothingIssue] = []
-    problem = LeastSquaresProblem()
-    bias_vars: dict[str, int] = {}
-    offset_vars: dict[str, int] = {}
+
+    def build(track_ids):
+        problem = LeastSquaresProblem()
+        bias_vars: dict[str, int] = {}
+        offset_vars: dict[str, int] = {}
+        for s in site.sensors:
+            if s.type not in BEARING_TYPES or s.id in reference or counts.get(s.id, 0) == 0:
+                continue
+            bias_vars[s.id] = int(problem.add_variables(np.zeros((1, 1)))[0])
+            problem.add_prior([bias_vars[s.id]], [[0.0]], [[[np.radians(prior_bias_deg) ** 2]]])
+            if estimate_position:
+                offset_vars[s.id] = int(problem.add_variables(np.zeros((1, 3)))[0])
+                problem.add_prior([offset_vars[s.id]], np.zeros((1, 3)), (np.eye(3) * prior_offset_m**2)[None])
+        graphs, track_issues = [], []
+        for trk in track_ids:
+            idx = per[trk]
+            snaps = sorted((rows[i] for i in idx), key=lambda s: s.t)
+            g = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, bias_vars=bias_vars,
+                                offset_vars=offset_vars or None)
+            track_issues.extend(g.issues)
+            if g.n_detections >= 2:
+                graphs.append((g, sorted(idx, key=lambda i: rows[i].t)))
+        return problem, bias_vars, offset_vars, graphs, track_issues
+
     for s in site.sensors:
-        if s.type not in BEARING_TYPES or s.id in reference:
-            continue
-        if counts.get(s.id, 0) == 0:
+        if s.type in BEARING_TYPES and s.id not in reference and counts.get(s.id, 0) == 0:
             issues.append(SmoothingIssue("no detections associated to any track: bias not estimated", sensor=s.id))
-            continue
-        bias_vars[s.id] = int(problem.add_variables(np.zeros((1, 1)))[0])
-        problem.add_prior([bias_vars[s.id]], [[0.0]], [[[np.radians(prior_bias_deg) ** 2]]])
-        if estimate_position:
-            offset_vars[s.id] = int(problem.add_variables(np.zeros((1, 3)))[0])
-            problem.add_prior([offset_vars[s.id]], np.zeros((1, 3)), (np.eye(3) * prior_offset_m**2)[None])
-    graphs = []
-    for trk, idx in per.items():
-        snaps = sorted((rows[i] for i in idx), key=lambda s: s.t)
-        g = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, bias_vars=bias_vars,
-                            offset_vars=offset_vars or None)
-        issues.extend(g.issues)
-        if g.n_detections >= 2:
-            graphs.append((g, sorted(idx, key=lambda i: rows[i].t)))
     out_rows = list(rows)
-    if not bias_vars:
-        issues.append(SmoothingIssue("no sensor to calibrate"))
-        return CalibrationResult({}, out_rows, issues, False)
-    res = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+    active = list(per)
+    for round_ in range(max_rejection_rounds + 1):
+        problem, bias_vars, offset_vars, graphs, track_issues = build(active)
+        if not bias_vars:
+            issues.append(SmoothingIssue("no sensor to calibrate"))
+            return CalibrationResult({}, out_rows, issues + track_issues, False)
+        res = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+        if reject_mean_square is None or round_ == max_rejection_rounds:
+            break
+        # a track that fits badly (a ghost, or a wrong association) drags the biases: drop it, solve again
+        sq: dict = defaultdict(float)
+        n: dict = defaultdict(int)
+        dims = {g.tag: g.model.dim for g in problem._groups}
+        for tag, e, _ in problem.group_residuals(res.x):
+            sq[tag[0]] += float(np.sum(e**2)) / dims[tag]
+            n[tag[0]] += len(e)
+        bad = [trk for trk in sq if sq[trk] / max(n[trk], 1) > reject_mean_square]
+        if not bad or len(bad) == len(active):
+            break
+        for trk in bad:
+            issues.append(SmoothingIssue(f"fits badly (mean square whitened residual {sq[trk] / n[trk]:.1f}): "
+                                         "left out of the calibration", trk))
+        active = [t for t in active if t not in bad]
+    issues.extend(track_issues)
     if res.stop == "time_limit":
         issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached; best estimate so far reported"))
     try:
@@ -167,3 +200,22 @@ def corrected_site(site: Site, calibration: CalibrationResult | dict[str, Sensor
             pos = tuple(float(a + b) for a, b in zip(s.position, c.offset_m))
         sensors.append(replace(s, position=pos, extra=extra))
     return replace(site, sensors=tuple(sensors))
+
+
+def apply_calibration(detections: Iterable[Detection], calibration: CalibrationResult | dict) -> list[Detection]:
+    """Detections with each calibrated sensor's azimuth bias removed (compass degrees, wrapped to [0, 360)).
+
+    Re-tracking the corrected detections and calibrating again refines the
+    estimate when the bias was large enough to spoil the tracker's own
+    associations (ghost intersections), see ``docs/smoothing.md``.
+    """
+    from droneshield.core.angles import wrap_deg_360
+
+    cal = calibration.sensors if isinstance(calibration, CalibrationResult) else calibration
+    out = []
+    for d in detections:
+        c = cal.get(d.sensor)
+        if c is not None and d.az_deg is not None and np.isfinite(c.az_bias_deg):
+            d = replace(d, az_deg=wrap_deg_360(d.az_deg - c.az_bias_deg))
+        out.append(d)
+    return out

@@ -43,8 +43,8 @@ __all__ = [
     "KERNELS",
     "LeastSquaresProblem",
     "SolveResult",
-    "robust_loss",
     "default_threshold",
+    "robust_loss",
     "robust_weight",
 ]
 
@@ -52,7 +52,7 @@ __all__ = [
 KERNELS = {"none": None, "huber": 1.345, "cauchy": 2.3849}
 
 
-def default_threshold(kernel: str, dim: int = 1) -> Optional[float]:
+def default_threshold(kernel: str, dim: int = 1) -> float | None:
     """Kernel threshold on the whitened norm of a ``dim``-D residual.
 
     The 1-D constants above applied to the norm of a 2-D or 3-D residual would

@@ -1,0 +1,401 @@
+"""Acceptance figures of the factor-graph smoother (issue 4).
+
+Run: ``.venv/bin/python benchmarks/smoothing.py`` (full) or ``--quick`` (CI:
+shorter runs, same code). Prints one JSON object per section and a summary.
+
+Sections
+--------
+passive   passive-only scenario: filter vs RTS vs factor graph vs smoothing PCRLB; NEES
+bias      one RF sensor's azimuth biased by 3 deg: recovered bias, RMSE with calibration vs unbiased
+outliers  5% of bearings replaced by uniform outliers: robust vs non-robust vs clean
+emitter   static pilot emitter from 60 s of RF bearings from three sensors
+speed     1-hour 10 Hz track (36,000 states) batch time; fixed-lag step time with 20 tracks
+
+Errors are per track row: each track is matched to the truth object nearest
+to it on median, and its rows are compared with that object's truth
+interpolated at the row times (ENU m). NEES uses the rows' covariances; its
+95% interval treats rows as independent, which they are not (a smoother's
+errors are correlated in time), so it is the usual optimistic interval.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+from droneshield.core.types import Detection, Sensor, Site, TrackState
+from droneshield.tracking.motion import ConstantVelocity
+from droneshield.tracking.smoothing import (
+    apply_calibration,
+    calibrate_sensors,
+    locate_emitter,
+    rts_smooth_tracks,
+    smooth_tracks,
+)
+
+from droneshield.evaluation.pcrlb import trajectory_pcrlb
+from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
+
+Q_SMOOTH = 2.0  # m^2/s^3: the smoother's and RTS's CV spectral density (same for the bound)
+KERNEL = "huber"
+
+
+def _match(rows, TT: TruthTable):
+    """{track: (object index, row indices, truth (n, 6))} by median distance."""
+    per = {}
+    for i, r in enumerate(rows):
+        if r.status != "deleted":
+            per.setdefault(r.track, []).append(i)
+    out = {}
+    for trk, idx in per.items():
+        t = np.array([rows[i].t for i in idx])
+        truth = TT.at(t)  # (n, J, 6)
+        p = np.array([rows[i].position for i in idx])
+        d = np.linalg.norm(truth[:, :, :3] - p[:, None, :], axis=2)
+        med = np.nanmedian(np.where(np.isfinite(d), d, np.nan), axis=0)
+        if not np.any(np.isfinite(med)):
+            continue
+        j = int(np.nanargmin(med))
+        ok = np.isfinite(truth[:, j, 0])
+        out[trk] = (j, np.asarray(idx)[ok], truth[ok, j])
+    return out
+
+
+def errors(rows, match, skip_s: float = 0.0):
+    """Position errors (n, 3), state errors (n, 6), covariances (n, 6, 6) over matched rows."""
+    e, P = [], []
+    for trk, (j, idx, truth) in match.items():
+        t0 = rows[idx[0]].t if len(idx) else 0.0
+        for i, x in zip(idx, truth):
+            if rows[i].t - t0 < skip_s:
+                continue
+            e.append(rows[i].state - x)
+            P.append(rows[i].covariance_array)
+    return np.array(e).reshape(-1, 6), np.array(P).reshape(-1, 6, 6)
+
+
+def rmse(e):
+    return float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))) if len(e) else float("nan")
+
+
+def nees(e, P, dim=3):
+    if not len(e):
+        return float("nan")
+    s = slice(0, dim)
+    return float(np.mean(np.einsum("ni,nij,nj->n", e[:, s], np.linalg.inv(P[:, s, s]), e[:, s])))
+
+
+def _simulate(name, duration_s=None):
+    from droneshield.sim.scenario import load_scenario, simulate
+
+    sc = load_scenario(name)
+    if duration_s is not None:
+        sc = sc.with_duration(duration_s)
+    return simulate(sc)
+
+
+def _track(site, dets):
+    from droneshield.tracking import track_file
+
+    return track_file(site, dets)
+
+
+def section_passive(quick: bool):
+    sim = _simulate("passive-only", 45.0 if quick else None)
+    site, dets, truth = sim.site, sim.detections, sim.truth
+    t0 = time.perf_counter()
+    rows = _track(site, dets)
+    t_track = time.perf_counter() - t0
+    motion = ConstantVelocity(Q_SMOOTH)
+    t0 = time.perf_counter()
+    rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
+    t_smooth = time.perf_counter() - t0
+    rts = rts_smooth_tracks(rows, motion=motion)
+    TT = TruthTable.from_states(truth)
+    match = _match(rows, TT)
+    ef, Pf = errors(rows, match)
+    er, Pr = errors(rts, match)
+    es, Ps = errors(rep.tracks, match)
+    # smoothing PCRLB per track: the detections it used, truth at their times, same motion model
+    det_by_id = {d.id: d for d in dets}
+    sq_bound, n_bound = 0.0, 0
+    sq_filter_bound = 0.0
+    for trk, (j, idx, _) in match.items():
+        ids = [d for i in idx for d in rows[i].detections]
+        used = sorted({det_by_id[d].t for d in ids if d in det_by_id})
+        sched = {}
+        for d in ids:
+            if d in det_by_id:
+                sched.setdefault(det_by_id[d].t, []).append(det_by_id[d].sensor)
+        t_rep = np.array(used)
+        x_true = TT.at(t_rep)[:, j]
+        ok = np.isfinite(x_true[:, 0])
+        b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], motion)
+        t_rows = np.array([rows[i].t for i in idx])
+        k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
+        sq_bound += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+        sq_filter_bound += float(np.sum(b.filter_rmse_pos_m[k] ** 2))
+        n_bound += len(k)
+    pcrlb_s = float(np.sqrt(sq_bound / max(n_bound, 1)))
+    pcrlb_f = float(np.sqrt(sq_filter_bound / max(n_bound, 1)))
+    lo3, hi3 = nees_interval(len(es), 3)
+    lo6, hi6 = nees_interval(len(es), 6)
+    out = {
+        "section": "passive",
+        "scenario": "passive-only" + (" (45 s)" if quick else ""),
+        "tracks": len(match),
+        "rows": len(es),
+        "rmse_filter_m": rmse(ef),
+        "rmse_rts_m": rmse(er),
+        "rmse_smoothed_m": rmse(es),
+        "pcrlb_smoothing_rmse_m": pcrlb_s,
+        "pcrlb_filtering_rmse_m": pcrlb_f,
+        "ratio_smoothed_over_filter": rmse(es) / rmse(ef),
+        "ratio_smoothed_over_rts": rmse(es) / rmse(er),
+        "ratio_smoothed_over_pcrlb": rmse(es) / pcrlb_s,
+        "nees_pos_smoothed": nees(es, Ps, 3),
+        "nees_pos_interval_95": [lo3, hi3],
+        "nees6_smoothed": nees(es, Ps, 6),
+        "nees6_interval_95": [lo6, hi6],
+        "nees_pos_filter": nees(ef, Pf, 3),
+        "nees_pos_rts": nees(er, Pr, 3),
+        "track_s": t_track,
+        "smooth_s": t_smooth,
+        "issues": [str(i) for i in rep.issues][:10],
+    }
+    return out, (site, dets, rows, truth, TT, match)
+
+
+def _bias_detections(dets, sensor_id, bias_deg):
+    return [replace(d, az_deg=(d.az_deg + bias_deg) % 360.0) if d.sensor == sensor_id and d.az_deg is not None else d
+            for d in dets]
+
+
+def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
+    """rf1 misaligned by +3 deg: calibrate from the tracker's own output on the biased data.
+
+    A 3 deg misalignment spoils the tracker's associations (ghost tracks), so
+    the procedure is the operational one: track, calibrate, remove the
+    estimated biases from the detections, track again, until the correction
+    changes by less than ``tol_deg``. The reported bias is the sum of the
+    corrections; the RMSE is that of the last round's smoothed tracks.
+    """
+    site, dets, rows, truth, TT, match = ctx
+    clean = smooth_tracks(site, dets, rows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+    e_clean, _ = errors(clean.tracks, match)
+    raw = _bias_detections(dets, "rf1", 3.0)
+    cur = raw
+    total = {s.id: 0.0 for s in site.sensors}
+    history = []
+    t0 = time.perf_counter()
+    first = None
+    for _ in range(rounds):
+        brows = _track(site, cur)
+        cal = calibrate_sensors(site, cur, brows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+        if first is None:
+            first = cal.to_dict()
+            e0, _ = errors(smooth_tracks(site, cur, brows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL).tracks,
+                           _match(brows, TT))
+        for sid, c in cal.sensors.items():
+            total[sid] += c.az_bias_deg
+        history.append({sid: round(c.az_bias_deg, 4) for sid, c in cal.sensors.items()})
+        cur = apply_calibration(cur, cal)
+        if max(abs(c.az_bias_deg) for c in cal.sensors.values()) < tol_deg:
+            break
+    t_cal = time.perf_counter() - t0
+    final_rows = _track(site, cur)
+    final = smooth_tracks(site, cur, final_rows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+    e_cal, _ = errors(final.tracks, _match(final_rows, TT))
+    return {
+        "section": "bias",
+        "true_bias_deg": {"rf1": 3.0},
+        "estimated_bias_deg": {k: v for k, v in total.items() if k in cal.sensors},
+        "last_round_sigma_deg": {sid: c.sigma_deg for sid, c in cal.sensors.items()},
+        "rf1_error_deg": total["rf1"] - 3.0,
+        "rounds": len(history),
+        "corrections_per_round_deg": history,
+        "first_round_estimates": first,
+        "rmse_unbiased_smoothed_m": rmse(e_clean),
+        "rmse_biased_uncalibrated_smoothed_m": rmse(e0),
+        "rmse_calibrated_smoothed_m": rmse(e_cal),
+        "ratio_calibrated_over_unbiased": rmse(e_cal) / rmse(e_clean),
+        "tracks_unbiased": len(match),
+        "tracks_calibrated": len(_match(final_rows, TT)),
+        "calibrate_s": t_cal,
+    }
+
+
+def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
+    """5% of the associated bearings replaced by uniform ones (same ids, so the smoother must face them)."""
+    site, dets, rows, truth, TT, match = ctx
+    rng = np.random.default_rng(seed)
+    used = {d for r in rows for d in r.detections}
+    out_dets = []
+    n_out = 0
+    for d in dets:
+        if d.id in used and d.az_deg is not None and rng.random() < fraction:
+            d = replace(d, az_deg=float(rng.uniform(0.0, 360.0)))
+            n_out += 1
+        out_dets.append(d)
+    res = {"section": "outliers", "fraction": fraction, "outliers": n_out}
+    for name, dd, kernel in (("clean_huber", dets, "huber"), ("outliers_huber", out_dets, "huber"),
+                             ("outliers_cauchy", out_dets, "cauchy"), ("outliers_none", out_dets, "none")):
+        rep = smooth_tracks(site, dd, rows, motion=ConstantVelocity(Q_SMOOTH), kernel=kernel)
+        e, _ = errors(rep.tracks, match)
+        res[f"rmse_{name}_m"] = rmse(e)
+    res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]
+    res["ratio_cauchy_outliers_over_clean"] = res["rmse_outliers_cauchy_m"] / res["rmse_clean_huber_m"]
+    res["ratio_nonrobust_outliers_over_clean"] = res["rmse_outliers_none_m"] / res["rmse_clean_huber_m"]
+    return res
+
+
+def section_emitter(quick: bool, runs: int = 20):
+    """Pilot at a fixed ground point, 60 s of bearings from the passive site's three RF sensors at 2 Hz."""
+    from droneshield.core.angles import az_el_from_enu
+
+    sensors = (Sensor("rf1", "rf", (0.0, 0.0, 3.0), sigma_az_deg=1.5),
+               Sensor("rf2", "rf", (600.0, 0.0, 3.0), sigma_az_deg=1.5),
+               Sensor("rf3", "rf", (300.0, 520.0, 3.0), sigma_az_deg=1.5))
+    site = Site(sensors=sensors)
+    pilot = np.array([850.0, 1100.0, 0.0])
+    errs, sig, within = [], [], 0
+    for run in range(5 if quick else runs):
+        rng = np.random.default_rng(1000 + run)
+        dets = []
+        for s in sensors:
+            az, _ = az_el_from_enu(pilot - s.position_array)
+            for k, t in enumerate(np.arange(0.0, 60.0, 0.5)):
+                dets.append(Detection(t=float(t), sensor=s.id, id=f"{s.id}-{k}",
+                                      az_deg=float(az + rng.normal(0.0, 1.5)) % 360.0))
+        est = locate_emitter(site, dets)
+        e = np.asarray(est.position[:2]) - pilot[:2]
+        s1 = float(np.sqrt(np.trace(est.covariance[:2, :2])))  # 1-sigma horizontal radius (m)
+        errs.append(float(np.linalg.norm(e)))
+        sig.append(s1)
+        within += bool(np.linalg.norm(e) <= 2.0 * s1)
+        last = est
+    return {
+        "section": "emitter",
+        "pilot_enu_m": pilot.tolist(),
+        "runs": len(errs),
+        "first_run": {"error_m": errs[0], "sigma_1_m": sig[0]},
+        "median_error_m": float(np.median(errs)),
+        "median_sigma_1_m": float(np.median(sig)),
+        "fraction_within_2_sigma": within / len(errs),
+        "rms_error_over_rms_sigma": float(np.sqrt(np.mean(np.square(errs)) / np.mean(np.square(sig)))),
+        "ellipse_last_run": {"semi_major_m": last.semi_major_m, "semi_minor_m": last.semi_minor_m,
+                             "major_bearing_deg": last.major_bearing_deg},
+    }
+
+
+def _long_track(n_states: int, dt_s: float, seed: int = 5):
+    """A long CV track seen by rf (az/el) sensors in round robin; rows are truth + noise (initial values only)."""
+    from droneshield.core.angles import az_el_from_enu
+
+    rng = np.random.default_rng(seed)
+    sensors = (Sensor("rf1", "rf", (0.0, 0.0, 3.0), sigma_az_deg=1.0, sigma_el_deg=1.0),
+               Sensor("rf2", "rf", (900.0, 0.0, 3.0), sigma_az_deg=1.0, sigma_el_deg=1.0),
+               Sensor("rf3", "rf", (450.0, 800.0, 3.0), sigma_az_deg=1.0, sigma_el_deg=1.0))
+    site = Site(sensors=sensors)
+    t = np.arange(n_states) * dt_s
+    # a slow orbit keeps the target inside the sensor triangle for the whole hour
+    w = 2 * np.pi / 300.0
+    X = np.stack([450 + 300 * np.cos(w * t), 300 + 300 * np.sin(w * t), 80 + 10 * np.sin(w * 3 * t),
+                  -300 * w * np.sin(w * t), 300 * w * np.cos(w * t), 30 * w * np.cos(w * 3 * t)], axis=1)
+    az, el = az_el_from_enu(X[:, :3] - np.array([s.position for s in sensors])[np.arange(n_states) % 3])
+    dets = [Detection(t=float(t[k]), sensor=sensors[k % 3].id, id=k, az_deg=float(az[k] + rng.normal(0, 1)) % 360.0,
+                      el_deg=float(el[k] + rng.normal(0, 1))) for k in range(n_states)]
+    P = np.diag([100.0] * 3 + [4.0] * 3)
+    noisy = X + rng.normal(0.0, 1.0, X.shape) * np.array([10, 10, 10, 2, 2, 2.0])
+    rows = [TrackState(t=float(t[k]), track=1, status="confirmed", position=tuple(noisy[k, :3]),
+                       velocity=tuple(noisy[k, 3:]), covariance=tuple(map(tuple, P)), detections=(k,),
+                       sensors=(sensors[k % 3].id,)) for k in range(n_states)]
+    return site, dets, rows, X
+
+
+def _fixed_lag_steps(n_tracks: int = 20, steps: int = 200, dt_s: float = 0.5, seed: int = 0):
+    from droneshield.tracking.smoothing import FixedLagSmoother
+
+    site = Site(sensors=(Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=1.0, sigma_el_deg=1.0),
+                         Sensor("rf2", "rf", (800.0, 0.0, 0.0), sigma_az_deg=1.0, sigma_el_deg=1.0)))
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n_tracks, 6))
+    x[:, 0] = rng.uniform(0, 800, n_tracks)
+    x[:, 1] = rng.uniform(300, 900, n_tracks)
+    x[:, 2] = 80.0
+    x[:, 3:5] = rng.normal(0, 5, (n_tracks, 2))
+    fl = FixedLagSmoother(site, lag_s=5.0)
+    P = tuple(map(tuple, np.diag([100.0] * 3 + [4.0] * 3)))
+    times, did = [], 0
+    for k in range(steps):
+        t = k * dt_s
+        x[:, :3] += dt_s * x[:, 3:]
+        s = site.sensors[k % 2]
+        d = x[:, :3] - s.position_array
+        az = np.degrees(np.arctan2(d[:, 0], d[:, 1])) % 360 + rng.normal(0, 1, n_tracks)
+        el = np.degrees(np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))) + rng.normal(0, 1, n_tracks)
+        dets, snaps = [], []
+        xe = x + rng.normal(0, 3, x.shape)
+        for i in range(n_tracks):
+            dets.append(Detection(t=t, sensor=s.id, id=did, az_deg=float(az[i]), el_deg=float(el[i])))
+            snaps.append(TrackState(t=t, track=i, status="confirmed", position=tuple(xe[i, :3]),
+                                    velocity=tuple(xe[i, 3:]), covariance=P, detections=(did,), sensors=(s.id,)))
+            did += 1
+        t0 = time.perf_counter()
+        fl.update(snaps, dets)
+        times.append(time.perf_counter() - t0)
+    return np.array(times[20:]) * 1e3, fl
+
+
+def section_speed(quick: bool):
+    from droneshield.tracking.smoothing import smooth_track
+
+    n = 3600 if quick else 36000
+    site, dets, rows, X = _long_track(n, 0.1)
+    t0 = time.perf_counter()
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(0.5), time_limit_s=60.0)
+    t_batch = time.perf_counter() - t0
+    e = np.array([r.state for r in res.states])[:, :3] - X[:, :3]
+    ms, _ = _fixed_lag_steps(20, 120 if quick else 400)
+    return {
+        "section": "speed",
+        "batch_states": n,
+        "batch_s": t_batch,
+        "batch_iterations": res.solve.iterations,
+        "batch_stop": res.solve.stop,
+        "batch_rmse_m": float(np.sqrt(np.mean(np.sum(e**2, 1)))),
+        "fixed_lag_tracks": 20,
+        "fixed_lag_step_median_ms": float(np.median(ms)),
+        "fixed_lag_step_p90_ms": float(np.percentile(ms, 90)),
+        "fixed_lag_step_max_ms": float(np.max(ms)),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs for CI")
+    ap.add_argument("--only", nargs="*", default=None, help="sections to run")
+    a = ap.parse_args(argv)
+    wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
+    results = {}
+    ctx = None
+    if "passive" in wanted or "bias" in wanted or "outliers" in wanted:
+        res, ctx = section_passive(a.quick)
+        if "passive" in wanted:
+            results["passive"] = res
+            print(json.dumps(res))
+    for name, fn in (("bias", section_bias), ("outliers", section_outliers), ("emitter", section_emitter),
+                     ("speed", section_speed)):
+        if name in wanted:
+            res = fn(a.quick, ctx) if name in ("bias", "outliers") else fn(a.quick)
+            results[name] = res
+            print(json.dumps(res))
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
