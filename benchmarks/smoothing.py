@@ -329,7 +329,7 @@ def _fixed_lag_steps(n_tracks: int = 20, steps: int = 200, dt_s: float = 0.5, se
     x[:, 3:5] = rng.normal(0, 5, (n_tracks, 2))
     fl = FixedLagSmoother(site, lag_s=5.0)
     P = tuple(map(tuple, np.diag([100.0] * 3 + [4.0] * 3)))
-    times, did = [], 0
+    times, cpu, did = [], [], 0
     for k in range(steps):
         t = k * dt_s
         x[:, :3] += dt_s * x[:, 3:]
@@ -344,10 +344,11 @@ def _fixed_lag_steps(n_tracks: int = 20, steps: int = 200, dt_s: float = 0.5, se
             snaps.append(TrackState(t=t, track=i, status="confirmed", position=tuple(xe[i, :3]),
                                     velocity=tuple(xe[i, 3:]), covariance=P, detections=(did,), sensors=(s.id,)))
             did += 1
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fl.update(snaps, dets)
         times.append(time.perf_counter() - t0)
-    return np.array(times[20:]) * 1e3, fl
+        cpu.append(time.process_time() - c0)
+    return np.array(times[20:]) * 1e3, np.array(cpu[20:]) * 1e3, fl
 
 
 def section_speed(quick: bool):
@@ -355,15 +356,19 @@ def section_speed(quick: bool):
 
     n = 3600 if quick else 36000
     site, dets, rows, X = _long_track(n, 0.1)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(0.5), time_limit_s=60.0)
-    t_batch = time.perf_counter() - t0
+    t_batch, c_batch = time.perf_counter() - t0, time.process_time() - c0
     e = np.array([r.state for r in res.states])[:, :3] - X[:, :3]
-    ms, _ = _fixed_lag_steps(20, 120 if quick else 400)
+    ms, cpu_ms, _ = _fixed_lag_steps(20, 120 if quick else 400)
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return {
         "section": "speed",
         "batch_states": n,
         "batch_s": t_batch,
+        "batch_cpu_s": c_batch,
         "batch_iterations": res.solve.iterations,
         "batch_stop": res.solve.stop,
         "batch_rmse_m": float(np.sqrt(np.mean(np.sum(e**2, 1)))),
@@ -371,6 +376,10 @@ def section_speed(quick: bool):
         "fixed_lag_step_median_ms": float(np.median(ms)),
         "fixed_lag_step_p90_ms": float(np.percentile(ms, 90)),
         "fixed_lag_step_max_ms": float(np.max(ms)),
+        "fixed_lag_step_cpu_median_ms": float(np.median(cpu_ms)),
+        "fixed_lag_step_cpu_p90_ms": float(np.percentile(cpu_ms, 90)),
+        "load_average_1min": load,
+        "threads_note": "CPU time is the process's (all threads); run with OMP_NUM_THREADS=1 for one core",
     }
 
 

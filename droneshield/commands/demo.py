@@ -80,6 +80,19 @@ def run(args) -> int:
     metrics = scores.summary()
     report["metrics"] = metrics
 
+    # 3b. Smooth (factor graph, issue 4): filtered vs smoothed error against truth ------------------
+    from droneshield.tracking.motion import ConstantVelocity
+    from droneshield.tracking.smoothing import smooth_tracks
+
+    t0 = time.perf_counter()
+    smoothed = smooth_tracks(sim.site, sim.detections, snapshots, motion=ConstantVelocity(2.0)).tracks
+    smooth_s = time.perf_counter() - t0
+    formats.write_tracks(os.path.join(args.out, "smoothed.jsonl"), smoothed)
+    sm = evaluate_tracks(truth, [s for s in smoothed if s.status == "confirmed"]).summary()
+    report["smoothing"] = {"smooth_s": round(smooth_s, 3), "rmse_filtered_m": metrics.get("rmse_m"),
+                           "rmse_smoothed_m": sm.get("rmse_m"), "gospa_filtered": metrics.get("gospa_mean"),
+                           "gospa_smoothed": sm.get("gospa_mean"), "nees_smoothed": sm.get("nees_mean")}
+
     # 4. Assess (fusion layer): threat, alert level and the operator's alert timeline -------------
     from droneshield.fusion.assess import alert_timeline, assess_tracks
 
@@ -102,6 +115,13 @@ def run(args) -> int:
                 print(f"  {k:<14} {v:.3f}" if isinstance(v, float) else f"  {k:<14} {v}")
         lo, hi = metrics["nees_interval_95"]
         print(f"  (NEES 6-D, 95% interval [{lo:.2f}, {hi:.2f}] over {metrics['nees_samples']} samples)")
+        _section("Smoothing (GTSAM factor graph) vs filter, against truth")
+        r = report["smoothing"]
+        for name, a, b in (("rmse_m", r["rmse_filtered_m"], r["rmse_smoothed_m"]),
+                           ("gospa_mean", r["gospa_filtered"], r["gospa_smoothed"])):
+            if a is not None and b is not None:
+                print(f"  {name:<14} filtered {a:8.3f}   smoothed {b:8.3f}")
+        print(f"  smoothing time {r['smooth_s']:.2f} s   -> {args.out}/smoothed.jsonl")
         _section("Operator alert timeline (time, track, level, recommended action)")
         for line in alert_timeline(alert_events):
             print("  " + line)

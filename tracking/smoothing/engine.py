@@ -31,6 +31,7 @@ the row is scaled by :math:`\sqrt{w(e)}`):
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -52,6 +53,7 @@ __all__ = [
 KERNELS = {"none": None, "huber": 1.345, "cauchy": 2.3849}
 
 
+@functools.lru_cache(maxsize=64)
 def default_threshold(kernel: str, dim: int = 1) -> float | None:
     """Kernel threshold on the whitened norm of a ``dim``-D residual.
 

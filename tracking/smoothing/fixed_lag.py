@@ -149,7 +149,11 @@ class FixedLagSmoother:
                     continue
                 pending[d.sensor].append((d, key, x))
         if motion_pending:
-            Aa, Ab = motion_rows(self.motion, [m[2] for m in motion_pending])
+            # tracks of one scan mostly share their time step: whiten each distinct step once
+            dts = np.array([m[2] for m in motion_pending])
+            uniq, inv = np.unique(np.round(dts, 9), return_inverse=True)
+            Au, Bu = motion_rows(self.motion, uniq)
+            Aa, Ab = Au[inv], Bu[inv]
             for (ka, kb, _), A1, A2 in zip(motion_pending, Aa, Ab):
                 jf = gtsam.JacobianFactor(int(ka), np.ascontiguousarray(A1), int(kb), np.ascontiguousarray(A2),
                                           np.zeros(6), self._unit6)
