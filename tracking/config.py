@@ -64,7 +64,7 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     # Tentative track: dropped when it can no longer reach M-of-N, or after this long without update.
     "tentative_max_coast_s": 3.0,
     # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped.
-    "max_position_sigma_m": 200.0,
+    "max_position_sigma_m": 80.0,
 }
 
 DEFAULT_INIT: Mapping[str, Any] = {
