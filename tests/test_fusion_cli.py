@@ -138,3 +138,12 @@ def test_evaluate_assessments_prints_auc_tpr_at_far_and_the_ablation_table(tmp_p
     assert set(out["tpr_at_far"]) == {"0.01", "0.05", "0.10"}
     assert [r["configuration"] for r in out["ablation"]][-1] == "Full fusion"
     assert Path(roc).stat().st_size > 1000
+
+
+def test_swarm_verdict_file_raises_swarm_critical(scene):
+    tmp, paths = scene
+    verdicts = tmp / "swarm.json"
+    verdicts.write_text(json.dumps({"1": {"collective_intent": "coordinated_attack"}}))
+    out = str(tmp / "a.jsonl")
+    assert _assess(paths, out, "--swarm", str(verdicts)) == 0
+    assert formats.read_assessments(out).records[-1].alert == "SWARM_CRITICAL"

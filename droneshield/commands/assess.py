@@ -7,7 +7,8 @@ Every confirmed track snapshot gets a row: ``threat`` (paper Eq. 2, weights from
 ``--weights`` or the paper's (0.35, 0.25, 0.30, 0.10)), ``alert`` (Table II,
 thresholds from the Table D-III ``--preset``), ``evidence`` {rf, acoustic,
 visual, context} with null for a missing modality, ``intent``/``forecast``/
-``swarm`` null (later layers). ``fusion`` in each row says what the score was
+``swarm`` null (later layers); ``--swarm`` takes the swarm layer's verdicts
+({track id: true | {"hostile": ...} | {"collective_intent": ...}}). ``fusion`` in each row says what the score was
 renormalised over and why modalities are missing. ``--timeline`` prints the
 operator's alert timeline (time, track, level, recommended action) on stderr.
 
@@ -34,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--window-s", type=float, default=10.0, help="evidence sliding window in seconds (default 10)")
     parser.add_argument("--min-dwell-s", type=float, default=10.0, help="minimum time between alert changes per track (s)")
     parser.add_argument("--timeline", action="store_true", help="print the operator's alert timeline on stderr")
+    parser.add_argument("--swarm", help="JSON object {track id: swarm verdict} from the swarm layer (raises SWARM_CRITICAL)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         print("droneshield assess: error: --window-s must be > 0", file=sys.stderr)
         return 2
     config = alert_config(args.preset, min_dwell_s=args.min_dwell_s)
+    swarm = _read_swarm(args.swarm) if args.swarm else None
     site = formats.read_site(args.site)
     dets = formats.read_detections(args.detections, site=site)
     tracks = formats.read_tracks(args.tracks, site=site)
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         had_issues = True
     events: list = []
     rows = assess_tracks(site, tracks.records, dets.records, weights=weights, alerts=config,
-                         evidence_config=EvidenceConfig(window_s=args.window_s), events=events)
+                         evidence_config=EvidenceConfig(window_s=args.window_s), swarm=swarm, events=events)
     formats.write_assessments(args.out, rows)
     if args.timeline:
         print("alert timeline (time, track, level, recommended action):", file=sys.stderr)
@@ -71,3 +74,25 @@ def run(args: argparse.Namespace) -> int:
     print(f"droneshield assess: {len(rows)} rows for {len({r.track for r in rows})} tracks; weights: {src}; "
           f"preset: {args.preset}; {len(events)} alert changes", file=sys.stderr)
     return 1 if had_issues else 0
+
+
+def _read_swarm(path: str) -> dict:
+    """{track id: verdict} from a JSON object file; keys match track ids as strings or integers."""
+    import json
+
+    from droneshield.fusion.alerts import swarm_is_hostile
+
+    with open(path, encoding="utf-8") as f:
+        try:
+            doc = json.load(f)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: expected a JSON object {{track id: verdict}}")  # noqa: TRY004 (the CLI reports ValueError)
+    out = {}
+    for k, v in doc.items():
+        swarm_is_hostile(v)  # ValueError naming the bad verdict type
+        out[k] = v
+        if k.lstrip("-").isdigit():
+            out[int(k)] = v
+    return out
