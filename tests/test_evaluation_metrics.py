@@ -372,3 +372,26 @@ def test_evaluate_cli_step_subsamples_the_evaluation_times(tmp_path, capsys):
     assert rc == 0
     assert out["n_steps"] == 3  # t = 0, 2, 4
     assert out["rmse_m"] == pytest.approx(4.0)
+
+
+def test_gospa_agrees_with_stone_soups_gospa_metric_on_random_sets():
+    pytest.importorskip("stonesoup")
+    import datetime
+
+    from stonesoup.measures import Euclidean
+    from stonesoup.metricgenerator.ospametric import GOSPAMetric
+    from stonesoup.types.state import State
+
+    rng = np.random.default_rng(11)
+    now = datetime.datetime(2026, 1, 1)
+    metric = GOSPAMetric(p=2, c=C, measure=Euclidean(mapping=(0, 1, 2)))
+    for _ in range(5):
+        X = rng.uniform(-60, 60, (int(rng.integers(1, 6)), 3))  # Stone Soup needs one state for the time
+        Y = rng.uniform(-60, 60, (int(rng.integers(0, 6)), 3))
+        ref, _ = metric.compute_gospa_metric([State(y.reshape(3, 1), timestamp=now) for y in Y],
+                                             [State(x.reshape(3, 1), timestamp=now) for x in X])
+        g = gospa(X, Y, cutoff_m=C)
+        assert g.distance_m == pytest.approx(ref["distance"], rel=1e-9, abs=1e-9)
+        assert g.localisation_m2 == pytest.approx(ref["localisation"], rel=1e-9, abs=1e-9)
+        assert g.missed_m2 == pytest.approx(ref["missed"], rel=1e-9, abs=1e-9)
+        assert g.false_m2 == pytest.approx(ref["false"], rel=1e-9, abs=1e-9)
