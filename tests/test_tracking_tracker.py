@@ -217,3 +217,64 @@ def test_config_file_and_unknown_keys(tmp_path):
 
     with pytest.raises(ValueError, match="unknown keys"):
         TrackerConfig.from_dict({"lagg_s": 1})
+
+
+def test_adsb_reports_with_lat_lon_are_placed_about_the_site_origin():
+    from droneshield.core.frames import GeodeticOrigin, enu_to_geodetic
+    from droneshield.core.types import Sensor
+
+    origin = (-1.9441, 30.0619, 1567.0)
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=1.0, p_detect=1.0, max_range_m=50000.0),), origin=origin)
+    tracker = Tracker(site)
+    for k in range(5):
+        p = np.array([1000.0 + 50.0 * k, -300.0, 900.0])
+        lat, lon, alt = enu_to_geodetic(p, GeodeticOrigin(*origin))
+        tracker.process([Detection(t=float(k), sensor="ads", id=k, lat=float(lat), lon=float(lon), alt_m=float(alt))])
+    (s,) = tracker.tracks("confirmed")
+    e = np.asarray(s.position) - np.array([1200.0, -300.0, 900.0])
+    assert e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
+    assert tracker.stats["missing_field"] == 0
+
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+_finite = {"allow_nan": False, "allow_infinity": False}
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["r1", "a", "b"]),
+            st.floats(0.0, 20.0, **_finite),
+            st.floats(0.0, 359.99, **_finite),
+            st.floats(-5.0, 60.0, **_finite),
+            st.floats(20.0, 2900.0, **_finite),
+        ),
+        min_size=1,
+        max_size=60,
+    )
+)
+def test_update_path_keeps_covariances_positive_definite_and_states_finite(rows):
+    from _tracking_helpers import rf
+
+    site = Site(sensors=(radar(pd=0.9, clutter=1.0), rf("a", (500.0, 0.0, 0.0), el=True), rf("b", (0.0, 700.0, 0.0))))
+    tracker = Tracker(site)
+    dets = []
+    for k, (sid, t, az, el, r) in enumerate(rows):
+        kw = {"az_deg": az}
+        if sid != "b":
+            kw["el_deg"] = el
+        if sid == "r1":
+            kw["range_m"] = r
+        dets.append(Detection(t=round(t, 1), sensor=sid, id=k, **kw))
+    snaps = []
+    for batch in by_time(sorted(dets, key=lambda d: d.t)):
+        snaps += tracker.process(batch)
+    snaps += tracker.tracks("all")
+    for s in snaps:
+        P = s.covariance_array
+        assert np.all(np.isfinite(s.state)) and np.all(np.isfinite(P))
+        np.testing.assert_allclose(P, P.T, atol=1e-9 * max(1.0, np.abs(P).max()))
+        assert np.linalg.eigvalsh(P).min() > 0

@@ -801,7 +801,7 @@ class Tracker:
         rank_j = (c["status"][j] == CONFIRMED).astype(int) * 2 + (c["id"][j] < c["id"][i])
         loser = np.where(rank_i >= rank_j, j, i)
         out[loser] = True
-        self.stats["merged"] += int(len(np.unique(loser)))
+        self.stats["merged"] += len(np.unique(loser))
         return out
 
     def _delete_stale(self, t: float, emit: bool):
