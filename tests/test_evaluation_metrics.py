@@ -388,8 +388,9 @@ def test_gospa_agrees_with_stone_soups_gospa_metric_on_random_sets():
     for _ in range(5):
         X = rng.uniform(-60, 60, (int(rng.integers(1, 6)), 3))  # Stone Soup needs one state for the time
         Y = rng.uniform(-60, 60, (int(rng.integers(0, 6)), 3))
-        ref, _ = metric.compute_gospa_metric([State(y.reshape(3, 1), timestamp=now) for y in Y],
+        single, _ = metric.compute_gospa_metric([State(y.reshape(3, 1), timestamp=now) for y in Y],
                                              [State(x.reshape(3, 1), timestamp=now) for x in X])
+        ref = single.value
         g = gospa(X, Y, cutoff_m=C)
         assert g.distance_m == pytest.approx(ref["distance"], rel=1e-9, abs=1e-9)
         assert g.localisation_m2 == pytest.approx(ref["localisation"], rel=1e-9, abs=1e-9)
