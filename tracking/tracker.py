@@ -735,12 +735,15 @@ class Tracker:
     def _confirm_and_delete(self, t: float, emit: bool, scan: _Scan):
         c, rules = self._cols, self.rules
         # A track that left the coverage of every sensor (margin 1.5x) cannot be updated again.
-        pos = self._est.mean_cov({k: c[k] for k in self._est.columns()})[0][:, :3]
+        x6_all, P6_all = self._est.mean_cov({k: c[k] for k in self._est.columns()})
+        pos = x6_all[:, :3]
         dist = np.linalg.norm(pos[:, None, :] - self._sensor_pos[None], axis=2)
         outside = ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
         # A track whose horizontal position is this uncertain no longer locates anything.
-        P2 = self._est.mean_cov({k: c[k] for k in self._est.columns()})[1][:, :2, :2]
-        vague = np.linalg.eigvalsh(P2)[:, -1] > rules.max_position_sigma_m**2
+        # Largest eigenvalue of the 2x2 horizontal covariance, in closed form.
+        a_, b_, d_ = P6_all[:, 0, 0], P6_all[:, 0, 1], P6_all[:, 1, 1]
+        lam_max = 0.5 * (a_ + d_) + np.sqrt(0.25 * (a_ - d_) ** 2 + b_**2)
+        vague = lam_max > rules.max_position_sigma_m**2
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
         newly = tent & rules.confirms(c["hist"], c["llr"])
         c["status"][newly] = CONFIRMED
@@ -881,21 +884,27 @@ class Tracker:
         return bits
 
     def _snapshots(self, cols, idx, used: dict | None, status: str | None = None) -> list[TrackState]:
+        idx = np.asarray(idx, dtype=np.int64)
         sub = {k: cols[k][idx] for k in self._est.columns()}
         x6, P6 = self._est.mean_cov(sub)
+        # Plain Python floats in bulk (tolist) rather than element by element.
+        xs, Ps = x6.tolist(), P6.tolist()
+        ts, ids = cols["t"][idx].tolist(), cols["id"][idx].tolist()
+        st, llr = cols["status"][idx].tolist(), cols["llr"][idx].tolist()
         out = []
-        for n, i in enumerate(np.asarray(idx).tolist()):
-            dets = used.get(i, []) if used else []
+        for n, i in enumerate(idx.tolist()):
+            dets = used.get(i, ()) if used else ()
+            x = xs[n]
             out.append(TrackState(
-                t=float(cols["t"][i]),
-                track=int(cols["id"][i]),
-                status=status or STATUS_NAMES[int(cols["status"][i])],
-                position=tuple(float(v) for v in x6[n, :3]),
-                velocity=tuple(float(v) for v in x6[n, 3:6]),
-                covariance=tuple(tuple(float(v) for v in row) for row in P6[n]),
+                t=ts[n],
+                track=ids[n],
+                status=status or STATUS_NAMES[st[n]],
+                position=(x[0], x[1], x[2]),
+                velocity=(x[3], x[4], x[5]),
+                covariance=tuple(map(tuple, Ps[n])),
                 detections=tuple(d.id for d in dets),
                 sensors=tuple(sorted({d.sensor for d in dets})),
-                extra={"score": float(cols["llr"][i])},
+                extra={"score": llr[n]},
             ))
         return out
 
