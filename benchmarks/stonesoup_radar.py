@@ -15,7 +15,8 @@ with the number of drones set) are fed scan by scan to
 
 Both are scored by :func:`droneshield.evaluation.evaluate_tracks` (GOSPA
 p=2, alpha=2, c=50 m) against the same truth; time per scan is the wall time
-of each tracker's per-scan call on the same machine in the same process.
+of each tracker's per-scan call on the same machine in the same process
+(ours is timed before and after Stone Soup and the slower run is reported).
 Prints one JSON object with both, the ratios ours / Stone Soup, and the
 acceptance floors at 50 targets (GOSPA ratio <= 0.85, time ratio <= 1/20).
 """
@@ -54,6 +55,10 @@ def main(argv=None) -> int:
         ours_s = score(ours.tracks)
         q, ss, gospa_by_q = tune_stonesoup(sc.radars, batches, args.q_grid, lambda t: score(t)["gospa_mean"])
         ss_s = score(ss.tracks)
+        # ours again after Stone Soup (machine load drifts): the slower of the two runs is reported
+        again = C.run_ours(sc.site, batches)
+        if sum(again.scan_times_s) > sum(ours.scan_times_s):
+            ours.scan_times_s = again.scan_times_s
         t_ours, t_ss = C.timing_summary(ours.scan_times_s), C.timing_summary(ss.scan_times_s)
         results.append({
             "n_targets": n,
