@@ -39,7 +39,12 @@ from droneshield.tracking.smoothing import (
 from droneshield.evaluation.pcrlb import trajectory_pcrlb
 from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
 
-Q_SMOOTH = 2.0  # m^2/s^3: the smoother's and RTS's CV spectral density (same for the bound)
+Q_SMOOTH = 3.0  # m^2/s^3: horizontal CV spectral density of the smoother, RTS and the bound
+Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than heading (the weak axis of bearings)
+
+
+def _motion():
+    return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
 KERNEL = "huber"
 
 
@@ -67,7 +72,7 @@ def _match(rows, TT: TruthTable):
 def errors(rows, match, skip_s: float = 0.0):
     """Position errors (n, 3), state errors (n, 6), covariances (n, 6, 6) over matched rows."""
     e, P = [], []
-    for trk, (j, idx, truth) in match.items():
+    for (j, idx, truth) in match.values():
         t0 = rows[idx[0]].t if len(idx) else 0.0
         for i, x in zip(idx, truth):
             if rows[i].t - t0 < skip_s:
@@ -109,7 +114,7 @@ def section_passive(quick: bool):
     t0 = time.perf_counter()
     rows = _track(site, dets)
     t_track = time.perf_counter() - t0
-    motion = ConstantVelocity(Q_SMOOTH)
+    motion = _motion()
     t0 = time.perf_counter()
     rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
     t_smooth = time.perf_counter() - t0
@@ -123,7 +128,7 @@ def section_passive(quick: bool):
     det_by_id = {d.id: d for d in dets}
     sq_bound, n_bound = 0.0, 0
     sq_filter_bound = 0.0
-    for trk, (j, idx, _) in match.items():
+    for (j, idx, _) in match.values():
         ids = [d for i in idx for d in rows[i].detections]
         used = sorted({det_by_id[d].t for d in ids if d in det_by_id})
         sched = {}
@@ -183,8 +188,8 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     changes by less than ``tol_deg``. The reported bias is the sum of the
     corrections; the RMSE is that of the last round's smoothed tracks.
     """
-    site, dets, rows, truth, TT, match = ctx
-    clean = smooth_tracks(site, dets, rows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+    site, dets, rows, _truth, TT, match = ctx
+    clean = smooth_tracks(site, dets, rows, motion=_motion(), kernel=KERNEL)
     e_clean, _ = errors(clean.tracks, match)
     raw = _bias_detections(dets, "rf1", 3.0)
     cur = raw
@@ -194,10 +199,10 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     first = None
     for _ in range(rounds):
         brows = _track(site, cur)
-        cal = calibrate_sensors(site, cur, brows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+        cal = calibrate_sensors(site, cur, brows, motion=_motion(), kernel=KERNEL)
         if first is None:
             first = cal.to_dict()
-            e0, _ = errors(smooth_tracks(site, cur, brows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL).tracks,
+            e0, _ = errors(smooth_tracks(site, cur, brows, motion=_motion(), kernel=KERNEL).tracks,
                            _match(brows, TT))
         for sid, c in cal.sensors.items():
             total[sid] += c.az_bias_deg
@@ -207,7 +212,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
             break
     t_cal = time.perf_counter() - t0
     final_rows = _track(site, cur)
-    final = smooth_tracks(site, cur, final_rows, motion=ConstantVelocity(Q_SMOOTH), kernel=KERNEL)
+    final = smooth_tracks(site, cur, final_rows, motion=_motion(), kernel=KERNEL)
     e_cal, _ = errors(final.tracks, _match(final_rows, TT))
     return {
         "section": "bias",
@@ -230,7 +235,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
 
 def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
     """5% of the associated bearings replaced by uniform ones (same ids, so the smoother must face them)."""
-    site, dets, rows, truth, TT, match = ctx
+    site, dets, rows, _truth, _TT, match = ctx
     rng = np.random.default_rng(seed)
     used = {d for r in rows for d in r.detections}
     out_dets = []
@@ -243,7 +248,7 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
     res = {"section": "outliers", "fraction": fraction, "outliers": n_out}
     for name, dd, kernel in (("clean_huber", dets, "huber"), ("outliers_huber", out_dets, "huber"),
                              ("outliers_cauchy", out_dets, "cauchy"), ("outliers_none", out_dets, "none")):
-        rep = smooth_tracks(site, dd, rows, motion=ConstantVelocity(Q_SMOOTH), kernel=kernel)
+        rep = smooth_tracks(site, dd, rows, motion=_motion(), kernel=kernel)
         e, _ = errors(rep.tracks, match)
         res[f"rmse_{name}_m"] = rmse(e)
     res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]

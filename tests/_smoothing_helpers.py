@@ -10,7 +10,6 @@ what it sees in production: filtered rows with detection ids.
 from __future__ import annotations
 
 import numpy as np
-
 from droneshield.core.angles import az_el_range_from_enu
 from droneshield.core.types import Detection, Sensor, Site, TrackState
 from droneshield.tracking.filters import EKF
@@ -46,7 +45,7 @@ def observe(sensor: Sensor, x, t, det_id, rng, bias_deg=0.0, outlier=False):
     if sensor.type == "acoustic":
         tau = float(acoustic_delay_s(np.asarray(x, float)[None], sensor.position_array[None], sensor.speed_of_sound_mps)[0])
         p = p - np.asarray(x[3:], float) * tau
-    az, el, rng_m = az_el_range_from_enu(p - sensor.position_array)
+    az, el, _rng_m = az_el_range_from_enu(p - sensor.position_array)
     az = float(az) + bias_deg + rng.normal(0.0, sensor.sigma_az_deg)
     if outlier:
         az = rng.uniform(0.0, 360.0)

@@ -86,7 +86,7 @@ def test_huber_kernel_resists_uniform_outlier_bearings():
 
 def test_track_with_one_detection_is_passed_through_with_a_message():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=5.0, seed=1)
+    dets, _X, rows = recording(site, duration_s=5.0, seed=1)
     single = [replace(rows[0], track=9)]
     rep = smooth_tracks(site, dets, rows + single, motion=CV)
     assert rep.results[9].smoothed is False and rep.tracks[-1] == single[0]
@@ -96,7 +96,7 @@ def test_track_with_one_detection_is_passed_through_with_a_message():
 
 def test_unknown_detection_id_and_unknown_sensor_are_reported_and_the_rest_smoothed():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=10.0, seed=2)
+    dets, _X, rows = recording(site, duration_s=10.0, seed=2)
     rows[5] = replace(rows[5], detections=("no-such-id",))
     dets = dets + [Detection(t=3.0, sensor="ghost", id="g1", az_deg=10.0)]
     rows[6] = replace(rows[6], detections=rows[6].detections + ("g1",))
@@ -110,7 +110,7 @@ def test_unknown_detection_id_and_unknown_sensor_are_reported_and_the_rest_smoot
 def test_all_bearings_parallel_is_reported_as_degenerate_not_a_crash():
     # one azimuth-only sensor, target flying straight away from it: range and height are unobservable
     site = Site(sensors=(Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=1.0),))
-    dets, X, rows = recording(site, duration_s=10.0, seed=3, x0=(0.0, 500.0, 50.0, 0.0, 8.0, 0.0), q_mps2=1e-6)
+    dets, _X, rows = recording(site, duration_s=10.0, seed=3, x0=(0.0, 500.0, 50.0, 0.0, 8.0, 0.0), q_mps2=1e-6)
     res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(1e-6))
     if res.smoothed:  # the weak prior can make it determinate: then the covariance must show the ignorance
         P = res.states[-1].covariance_array
@@ -121,7 +121,7 @@ def test_all_bearings_parallel_is_reported_as_degenerate_not_a_crash():
 
 def test_optimiser_stops_at_its_iteration_limit():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=10.0, seed=4)
+    dets, _X, rows = recording(site, duration_s=10.0, seed=4)
     far = [replace(r, position=(r.position[0] + 400.0, r.position[1] - 300.0, r.position[2])) for r in rows]
     res = smooth_track(site, far, {d.id: d for d in dets}, motion=CV, max_iterations=1)
     assert res.solve.iterations == 1 and res.solve.stop in ("max_iterations", "converged")
@@ -130,7 +130,7 @@ def test_optimiser_stops_at_its_iteration_limit():
 def test_sensor_with_no_detections_does_not_disturb_smoothing():
     site = passive_site()
     site2 = Site(sensors=site.sensors + (Sensor("rf9", "rf", (5000.0, 5000.0, 0.0), sigma_az_deg=1.0),))
-    dets, X, rows = recording(site, duration_s=10.0, seed=5)
+    dets, _X, rows = recording(site, duration_s=10.0, seed=5)
     a = smooth_tracks(site, dets, rows, motion=CV).tracks
     b = smooth_tracks(site2, dets, rows, motion=CV).tracks
     assert np.allclose([r.state for r in a], [r.state for r in b])

@@ -21,7 +21,7 @@ def _three_tracks(site, bias=None, seed=0):
     starts = [(300.0, 250.0, 80.0, 6.0, 3.0, 0.0), (600.0, 500.0, 60.0, -5.0, 2.0, 0.0),
               (200.0, 550.0, 100.0, 4.0, -4.0, 0.0)]
     for i, x0 in enumerate(starts):
-        d, X, r = recording(site, duration_s=40.0, seed=seed + i, x0=x0, bias_deg=bias, track_id=i,
+        d, _X, r = recording(site, duration_s=40.0, seed=seed + i, x0=x0, bias_deg=bias, track_id=i,
                             id_offset=10000 * i)
         dets += d
         rows += r

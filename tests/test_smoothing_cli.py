@@ -19,7 +19,7 @@ def _files(tmp_path, bias=None, seed=0):
 
 
 def test_smooth_writes_smoothed_rows_in_the_tracks_format(tmp_path, capsys):
-    site, dets, X, rows = _files(tmp_path)
+    _site, _dets, X, rows = _files(tmp_path)
     rc = main(["smooth", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
                "--tracks", str(tmp_path / "tracks.jsonl"), "--out", str(tmp_path / "sm.jsonl"), "--q-mps2", "1"])
     assert rc == 0
@@ -34,7 +34,7 @@ def test_smooth_writes_smoothed_rows_in_the_tracks_format(tmp_path, capsys):
 
 
 def test_smooth_reports_bad_lines_and_missing_ids_but_writes_everything(tmp_path, capsys):
-    site, dets, X, rows = _files(tmp_path)
+    _site, _dets, _X, rows = _files(tmp_path)
     with open(tmp_path / "det.jsonl", "a") as f:
         f.write('{"t": "soon", "sensor": "rf1", "az_deg": 10}\n')
     rows = rows + [replace(rows[-1], t=rows[-1].t + 0.1, detections=("ghost-id",))]

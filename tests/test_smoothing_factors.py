@@ -149,7 +149,7 @@ def test_gtsam_custom_factors_linearise_like_the_vectorised_engine(tmp_path):
     import os
 
     code = _CUSTOM_FACTOR_SCRIPT.format(testdir=os.path.dirname(__file__))
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     for kind, (dA, db, dcost) in ((k, v) for k, v in out.items() if k != "motion"):

@@ -59,7 +59,7 @@ def test_fixed_lag_errors_over_a_track_are_below_the_filter():
 
 def test_missing_detection_ids_and_deleted_tracks_are_handled():
     site = passive_site(rf_el=True)
-    dets, X, rows = recording(site, duration_s=6.0, seed=2)
+    dets, _X, rows = recording(site, duration_s=6.0, seed=2)
     fl = FixedLagSmoother(site)
     fl.update(rows[:3], dets[:2])  # the third row's detection is not given
     assert any("not given" in str(i) for i in fl.issues)

@@ -29,7 +29,7 @@ def test_rts_equals_filterpy_rts_smoother_on_a_constant_step():
 
 def test_rts_rows_keep_order_ids_and_detections():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=5.0, seed=1)
+    _dets, _X, rows = recording(site, duration_s=5.0, seed=1)
     out = rts_smooth_tracks(rows, ConstantVelocity(1.0))
     assert [r.t for r in out] == [r.t for r in rows] and [r.detections for r in out] == [r.detections for r in rows]
     assert np.allclose(out[-1].state, rows[-1].state)  # the last row has no future: unchanged
@@ -38,7 +38,7 @@ def test_rts_rows_keep_order_ids_and_detections():
 
 def test_filtering_bound_equals_the_evaluation_posterior_crlb_for_cv():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=10.0, seed=2)
+    dets, X, _rows = recording(site, duration_s=10.0, seed=2)
     t = np.array([d.t for d in dets])
     sched = [[d.sensor] for d in dets]
     mine = trajectory_pcrlb(site, t, X, sched, ConstantVelocity(1.0))
@@ -48,7 +48,7 @@ def test_filtering_bound_equals_the_evaluation_posterior_crlb_for_cv():
 
 def test_smoothing_bound_is_the_diagonal_of_the_inverse_trajectory_information():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=4.0, seed=3)
+    dets, X, _rows = recording(site, duration_s=4.0, seed=3)
     t = np.array([d.t for d in dets])
     cv = ConstantVelocity(1.0)
     B0 = np.diag([1e4] * 3 + [1e2] * 3)

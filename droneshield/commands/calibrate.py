@@ -35,10 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from droneshield.core import formats
-    from droneshield.tracking.motion import ConstantVelocity
     from droneshield.tracking.smoothing import calibrate_sensors, corrected_site
 
-    from .smooth import _check, read_inputs
+    from .smooth import _check, motion_from_args, read_inputs
 
     _check(args)
     if not (args.prior_bias_deg > 0 and args.prior_offset_m > 0):
@@ -47,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     unknown = [r for r in args.reference if r not in site.sensor_ids]
     if unknown:
         raise ValueError(f"--reference: unknown sensor id(s) {unknown}; site has {list(site.sensor_ids)}")
-    res = calibrate_sensors(site, dets, tracks, motion=ConstantVelocity(args.q_mps2), kernel=args.robust,
+    res = calibrate_sensors(site, dets, tracks, motion=motion_from_args(args), kernel=args.robust,
                             estimate_position=args.position, prior_bias_deg=args.prior_bias_deg,
                             prior_offset_m=args.prior_offset_m, reference=args.reference,
                             max_iterations=max(args.max_iterations, 40), time_limit_s=args.time_limit_s * 2)

@@ -85,7 +85,8 @@ def run(args) -> int:
     from droneshield.tracking.smoothing import smooth_tracks
 
     t0 = time.perf_counter()
-    smoothed = smooth_tracks(sim.site, sim.detections, snapshots, motion=ConstantVelocity(2.0)).tracks
+    motion = ConstantVelocity(3.0, q_vertical_mps2=0.3)  # the `droneshield smooth` defaults
+    smoothed = smooth_tracks(sim.site, sim.detections, snapshots, motion=motion).tracks
     smooth_s = time.perf_counter() - t0
     formats.write_tracks(os.path.join(args.out, "smoothed.jsonl"), smoothed)
     sm = evaluate_tracks(truth, [s for s in smoothed if s.status == "confirmed"]).summary()

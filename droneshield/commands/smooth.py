@@ -1,7 +1,7 @@
 """``droneshield smooth``: factor-graph smoothing of recorded tracks.
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
-                       [--robust huber|cauchy|none] [--q-mps2 2.0] [--max-iterations 30] [--time-limit-s 30]
+                       [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--max-iterations 30] [--time-limit-s 30]
 
 Writes the same ``tracks.jsonl`` format: every input row, with each track's
 state and covariance replaced by the smoothed ones (``"smoothed": true`` in
@@ -36,8 +36,10 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
     """Options shared with ``droneshield track --smooth`` and ``droneshield calibrate``."""
     parser.add_argument("--robust", default="huber", choices=["huber", "cauchy", "none"],
                         help="robust kernel on each detection (default huber)")
-    parser.add_argument("--q-mps2", type=float, default=2.0,
-                        help="constant-velocity acceleration noise spectral density, m^2/s^3 (default 2)")
+    parser.add_argument("--q-mps2", type=float, default=3.0,
+                        help="constant-velocity horizontal acceleration noise spectral density, m^2/s^3 (default 3)")
+    parser.add_argument("--q-vertical-mps2", type=float, default=0.3,
+                        help="vertical spectral density, m^2/s^3 (default 0.3: drones hold altitude)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
     parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
 
@@ -65,18 +67,26 @@ def read_inputs(args, need_tracks: bool = True):
 def _check(args):
     if not (args.q_mps2 > 0):
         raise ValueError(f"--q-mps2 must be > 0, got {args.q_mps2}")
+    if not (args.q_vertical_mps2 > 0):
+        raise ValueError(f"--q-vertical-mps2 must be > 0, got {args.q_vertical_mps2}")
     if args.max_iterations < 1:
         raise ValueError(f"--max-iterations must be >= 1, got {args.max_iterations}")
     if not (args.time_limit_s > 0):
         raise ValueError(f"--time-limit-s must be > 0, got {args.time_limit_s}")
 
 
+def motion_from_args(args):
+    """The CV motion model the options describe."""
+    from droneshield.tracking.motion import ConstantVelocity
+
+    return ConstantVelocity(args.q_mps2, q_vertical_mps2=args.q_vertical_mps2)
+
+
 def smooth_rows(site, detections, tracks, args):
     """(rows, issues, summary dict) of the factor-graph smoother with the command's options."""
-    from droneshield.tracking.motion import ConstantVelocity
     from droneshield.tracking.smoothing import smooth_tracks
 
-    rep = smooth_tracks(site, detections, tracks, motion=ConstantVelocity(args.q_mps2), kernel=args.robust,
+    rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
                         max_iterations=args.max_iterations, time_limit_s=args.time_limit_s)
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
@@ -91,10 +101,9 @@ def run(args: argparse.Namespace) -> int:
     _check(args)
     site, dets, tracks, bad = read_inputs(args)
     if args.rts:
-        from droneshield.tracking.motion import ConstantVelocity
         from droneshield.tracking.smoothing import rts_smooth_tracks
 
-        rows, issues = rts_smooth_tracks(tracks, ConstantVelocity(args.q_mps2)), []
+        rows, issues = rts_smooth_tracks(tracks, motion_from_args(args)), []
         summary = {"tracks": len({r.track for r in tracks}), "method": "rts"}
     else:
         rows, issues, summary = smooth_rows(site, dets, tracks, args)

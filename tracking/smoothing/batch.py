@@ -58,6 +58,12 @@ __all__ = [
 MERGE_TOL_S = 1e-6
 
 
+def default_motion():
+    """CV with 3 m^2/s^3 horizontally and 0.3 vertically: drones hold altitude far better than heading,
+    and height is the axis bearings observe worst (``benchmarks/smoothing.py`` measures the effect)."""
+    return ConstantVelocity(3.0, q_vertical_mps2=0.3)
+
+
 @dataclass(frozen=True)
 class SmoothingIssue:
     """Something the smoother could not use; ``str()`` is one line naming track, detection, sensor."""
@@ -155,7 +161,7 @@ def add_track_graph(
     offset (3-D, m) variables (calibration); sensors without one use their
     nominal values.
     """
-    motion = ConstantVelocity() if motion is None else motion
+    motion = default_motion() if motion is None else motion
     track = snaps[0].track
     issues: list[SmoothingIssue] = []
     sensors = site.sensors_by_id()

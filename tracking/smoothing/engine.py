@@ -347,7 +347,7 @@ class LeastSquaresProblem:
                 for i in range(len(lin.va)):
                     push(JF(int(lin.va[i]), Aa[i], int(lin.vb[i]), Ab[i], rhs[i], unit(Aa.shape[1])))
         for g in self._groups:
-            r, e, w, blocks = self._group_eval(g, x, jac=True)
+            r, _e, w, blocks = self._group_eval(g, x, jac=True)
             sw = np.sqrt(w)
             rhs = r * sw[:, None]
             um = _unit(g.model.dim)

@@ -42,8 +42,7 @@ import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
 
 from ..measurements import measurement_for
-from ..motion import ConstantVelocity
-from .batch import SmoothingIssue, _spd
+from .batch import SmoothingIssue, _spd, default_motion
 from .engine import robust_weight
 from .factors import motion_rows
 
@@ -66,7 +65,7 @@ class FixedLagSmoother:
             raise ValueError(f"lag_s must be finite and > 0, got {lag_s!r}")
         self.site = site
         self.lag_s = float(lag_s)
-        self.motion = ConstantVelocity() if motion is None else motion
+        self.motion = default_motion() if motion is None else motion
         self.kernel = kernel
         self.prior_inflation = float(prior_inflation)
         self.covariances = covariances

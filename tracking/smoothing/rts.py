@@ -24,14 +24,14 @@ from dataclasses import replace
 import numpy as np
 from droneshield.core.types import TrackState
 
-from ..motion import ConstantVelocity
+from .batch import default_motion
 
 __all__ = ["rts_smooth", "rts_smooth_tracks"]
 
 
 def rts_smooth(x: np.ndarray, P: np.ndarray, t_s: np.ndarray, motion=None) -> tuple[np.ndarray, np.ndarray]:
     """RTS-smoothed states (K, 6) and covariances (K, 6, 6) of filtered ``x`` (K, 6), ``P`` (K, 6, 6) at ``t_s`` (K,) s."""
-    motion = ConstantVelocity() if motion is None else motion
+    motion = default_motion() if motion is None else motion
     x = np.asarray(x, dtype=float)
     P = np.asarray(P, dtype=float)
     t = np.asarray(t_s, dtype=float)
