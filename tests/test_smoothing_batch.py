@@ -134,3 +134,15 @@ def test_sensor_with_no_detections_does_not_disturb_smoothing():
     a = smooth_tracks(site, dets, rows, motion=CV).tracks
     b = smooth_tracks(site2, dets, rows, motion=CV).tracks
     assert np.allclose([r.state for r in a], [r.state for r in b])
+
+
+def test_optimiser_stops_at_its_time_limit_and_says_so():
+    site = passive_site()
+    dets, X, rows = recording(site, duration_s=20.0, seed=6)
+    far = [replace(r, position=(r.position[0] + 400.0, r.position[1] - 300.0, r.position[2])) for r in rows]
+    res = smooth_track(site, far, {d.id: d for d in dets}, motion=CV, time_limit_s=1e-9)
+    assert res.solve.stop == "time_limit" and res.solve.iterations == 0
+    assert any("time limit" in str(i) for i in res.issues)
+    both = rows + [replace(r, track=2) for r in rows]
+    rep = smooth_tracks(site, dets, both, motion=CV, total_time_limit_s=1e-9)
+    assert sum("total time limit" in str(i) for i in rep.issues) == 2 and rep.tracks == both  # filter rows kept

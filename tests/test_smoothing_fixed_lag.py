@@ -69,3 +69,16 @@ def test_missing_detection_ids_and_deleted_tracks_are_handled():
     assert 1 not in fl.track_ids and fl.window(1) == []
     fl.update([replace(r, track=2) for r in rows[4:8]], dets[4:8])
     assert fl.track_ids == [2]
+
+
+def test_rows_older_than_the_track_are_skipped_with_a_message():
+    site = passive_site(rf_el=True)
+    dets, X, rows = recording(site, duration_s=6.0, seed=3)
+    fl = FixedLagSmoother(site)
+    by_id = {d.id: d for d in dets}
+    for r in rows[:10]:
+        fl.update([r], [by_id[i] for i in r.detections])
+    n = len(fl.window(1))
+    fl.update([rows[2]], [by_id[i] for i in rows[2].detections])
+    assert any("older than the track's last row" in str(i) for i in fl.issues)
+    assert len(fl.window(1)) == n

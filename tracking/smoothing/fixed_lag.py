@@ -113,6 +113,13 @@ class FixedLagSmoother:
                 continue
             tk = self._tracks.get(s.track)
             x = s.state
+            if tk is not None and float(s.t) < tk.times[-1] - 1e-9:
+                self.issues.append(SmoothingIssue(f"row at t={s.t} is older than the track's last row; skipped",
+                                                  s.track))
+                continue
+            if not (np.all(np.isfinite(x)) and np.isfinite(s.t)):
+                self.issues.append(SmoothingIssue("row with a non-finite time or state; skipped", s.track))
+                continue
             if tk is not None and abs(s.t - tk.times[-1]) <= 1e-9:
                 key = tk.keys[-1]
                 tk.snaps[-1] = s
@@ -127,13 +134,7 @@ class FixedLagSmoother:
                     graph.add(gtsam.PriorFactorVector(key, x, gtsam.noiseModel.Gaussian.Covariance(P0)))
                     tk = self._tracks[s.track] = _TrackKeys([key], [float(s.t)], [s])
                 else:
-                    dt = float(s.t) - tk.times[-1]
-                    if dt < 0:
-                        self.issues.append(SmoothingIssue(f"row at t={s.t} is older than the track's last row; skipped",
-                                                          s.track))
-                        values.erase(key)
-                        continue
-                    motion_pending.append((tk.keys[-1], key, dt))
+                    motion_pending.append((tk.keys[-1], key, float(s.t) - tk.times[-1]))
                     tk.keys.append(key)
                     tk.times.append(float(s.t))
                     tk.snaps.append(s)
