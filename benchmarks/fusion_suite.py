@@ -192,7 +192,8 @@ def attack_lead_time(seed: int):
 
 
 def weight_recovery(values, avail, seeds: int = 5):
-    """Learn weights from n incidents generated with TRUE_W on the suite's evidence vectors."""
+    """Learn weights from n incidents generated with TRUE_W on the given evidence vectors
+    (drawn with replacement): outcome ~ Bernoulli(T(TRUE_W)), Eq. 2 renormalised."""
     from droneshield.fusion.score import PAPER_WEIGHTS, fuse_arrays
     from droneshield.fusion.weights import learn_weights
 
@@ -296,7 +297,13 @@ def main(argv=None) -> int:
     result.update({"auc": det["ablation"][-1]["auc"], "tpr_at_far": det["ablation"][-1]["tpr_at_far"],
                    "accuracy": det["ablation"][-1]["accuracy"], "far": det["ablation"][-1]["far"]})
     all_det = concat_tracksets(tsets["detection"])
-    result["weight_recovery"] = weight_recovery(all_det.values, all_det.available, seeds=2 if args.quick else 5)
+    # On the suite's own (correlated, weakly informative) evidence, and on independent
+    # Beta(0.4, 0.4) evidence with every modality available (informative incidents).
+    result["weight_recovery"] = {
+        "suite_evidence": weight_recovery(all_det.values, all_det.available, seeds=2 if args.quick else 10),
+        "synthetic_beta_evidence": weight_recovery(
+            np.random.default_rng(7).beta(0.4, 0.4, (5000, 4)), np.ones((5000, 4), bool), seeds=2 if args.quick else 10),
+    }
     result["alerts"] = {"max_changes_per_10s_suite": max_flap}
     if not args.quick:
         result["alerts"]["attack"] = [attack_lead_time(s) for s in (1, 2, 3)]

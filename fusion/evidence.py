@@ -103,6 +103,7 @@ class EvidenceConfig:
     window_s: float = 10.0
     min_expected: float = 1.0
     hit_rate_exponent: float = 1.0
+    camera_at_night: str = "missing"  # "missing": daylight cameras unused at night; "used": their detections count
     silence_is_missing: tuple[str, ...] = ("rf", "acoustic")
     proximity_scale_m: float = 300.0
     closing_speed_scale_mps: float = 15.0
@@ -379,10 +380,16 @@ class EvidenceBuilder:
         values: dict[str, float | None] = {}
         missing: dict[str, str] = {}
         counts: dict[str, tuple[int, float]] = {}
-        for m, sensors in self._mod_sensors.items():
-            received = by_mod[m]
+        for m, all_sensors in self._mod_sensors.items():
+            use = np.ones(len(all_sensors), bool)
+            if m == "visual" and night and cfg.camera_at_night == "missing":
+                # Daylight cameras are blind at night: what they report then is not drone evidence.
+                use = np.array([bool(x.extra.get("night_vision") or x.extra.get("thermal")) for x in all_sensors], bool)
+            sensors = [x for x, u in zip(all_sensors, use) if u]
+            ids_ok = {x.id for x in sensors}
+            received = [d for d in by_mod[m] if d.sensor in ids_ok]
             if sensors:
-                w = np.array([x[4][m] for x in win.snaps])  # (k, n_sensors)
+                w = np.array([x[4][m] for x in win.snaps])[:, use]  # (k, n_sensors)
                 pd = np.array([x.p_detect / max(x.scan_period_s, 1e-9) for x in sensors])
                 expected = float(dt @ w @ pd)
                 camera_night = m == "visual" and bool(night) and any(
@@ -392,7 +399,9 @@ class EvidenceBuilder:
                 expected, camera_night, covered = 0.0, False, False
             counts[m] = (len(received), expected)
             if not received:
-                if not sensors:
+                if not sensors and all_sensors:
+                    missing[m] = "night: daylight cameras are blind"
+                elif not sensors:
                     missing[m] = "no sensor of this type"
                 elif camera_night and covered:
                     missing[m] = "night: camera silence is not evidence"

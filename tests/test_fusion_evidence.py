@@ -1,4 +1,6 @@
 """Per-track evidence: hit rates, classes, missing modalities and context."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from droneshield.core.types import (
@@ -150,12 +152,16 @@ def test_assess_rows_say_what_was_renormalised_and_escalate_an_inbound_drone():
     assert last.alert == "CRITICAL"
 
 
-def test_camera_detections_made_at_night_are_still_used():
+def test_daylight_camera_is_missing_at_night_and_a_night_vision_camera_is_used():
     snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_cam(0.5, "drone")])
-    b = EvidenceBuilder(Site(_site().sensors, HQ, extra={"environment": {"time_of_day": "night"}}), dets)
+    night = {"environment": {"time_of_day": "night"}}
+    b = EvidenceBuilder(Site(_site().sensors, HQ, extra=night), dets)
     ev = [b.update(s) for s in snaps][-1]
-    assert ev.visual == pytest.approx(0.5)
-    assert "visual" not in ev.missing
+    assert ev.visual is None and ev.missing["visual"] == "night: daylight cameras are blind"
+    thermal = tuple(replace(x, extra={"thermal": True}) if x.type == "camera" else x for x in _site().sensors)
+    b2 = EvidenceBuilder(Site(thermal, HQ, extra=night), dets)
+    ev2 = [b2.update(s) for s in snaps][-1]
+    assert ev2.visual == pytest.approx(0.5) and "visual" not in ev2.missing
 
 
 def test_asset_entry_time_solves_the_straight_line_crossing_of_the_radius():
