@@ -147,3 +147,14 @@ def test_swarm_verdict_file_raises_swarm_critical(scene):
     out = str(tmp / "a.jsonl")
     assert _assess(paths, out, "--swarm", str(verdicts)) == 0
     assert formats.read_assessments(out).records[-1].alert == "SWARM_CRITICAL"
+
+
+def test_bad_track_lines_are_reported_by_file_and_line_and_the_rest_is_assessed(scene, capsys):
+    tmp, paths = scene
+    with open(paths["tracks.jsonl"], "a", encoding="utf-8") as f:
+        f.write('{"t": NaN, "track": 9, "status": "confirmed"}\n{not json\n')
+    out = str(tmp / "a.jsonl")
+    assert _assess(paths, out) == 1
+    err = capsys.readouterr().err
+    assert "tracks.jsonl:61:" in err and "tracks.jsonl:62:" in err
+    assert len(formats.read_assessments(out).records) == 60
