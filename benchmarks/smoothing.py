@@ -29,6 +29,7 @@ import numpy as np
 from droneshield.core.types import Detection, Sensor, Site, TrackState
 from droneshield.tracking.motion import ConstantVelocity
 from droneshield.tracking.smoothing import (
+    ScaledMotion,
     apply_calibration,
     calibrate_sensors,
     locate_emitter,
@@ -41,6 +42,9 @@ from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
 
 Q_SMOOTH = 3.0  # m^2/s^3: horizontal CV spectral density of the smoother, RTS and the bound
 Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than heading (the weak axis of bearings)
+
+
+Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # per-track process-noise scales tried (evidence picks one)
 
 
 def _motion():
@@ -116,35 +120,49 @@ def section_passive(quick: bool):
     t_track = time.perf_counter() - t0
     motion = _motion()
     t0 = time.perf_counter()
-    rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
+    rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_scales=Q_SCALES)
     t_smooth = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fixed = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
+    t_fixed = time.perf_counter() - t0
     rts = rts_smooth_tracks(rows, motion=motion)
+    scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
+    rts_same_q = []
+    for trk, sc in scales.items():
+        rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk], motion=ScaledMotion(motion, sc))
     TT = TruthTable.from_states(truth)
     match = _match(rows, TT)
     ef, Pf = errors(rows, match)
     er, Pr = errors(rts, match)
     es, Ps = errors(rep.tracks, match)
-    # smoothing PCRLB per track: the detections it used, truth at their times, same motion model
+    ex, Px = errors(fixed.tracks, match)
+    by_key = {(r.track, r.t): r for r in rts_same_q if r.status != "deleted"}
+    er2, _ = errors([by_key.get((r.track, r.t), r) for r in rows], match)
+    # smoothing PCRLB per track: the detections it used, truth at their times, the track's own motion model
     det_by_id = {d.id: d for d in dets}
-    sq_bound, n_bound = 0.0, 0
-    sq_filter_bound = 0.0
-    for (j, idx, _) in match.values():
+    sq_bound = sq_bound_fixed = sq_filter_bound = 0.0
+    n_bound = 0
+    for trk, (j, idx, _) in match.items():
         ids = [d for i in idx for d in rows[i].detections]
-        used = sorted({det_by_id[d].t for d in ids if d in det_by_id})
         sched = {}
         for d in ids:
             if d in det_by_id:
                 sched.setdefault(det_by_id[d].t, []).append(det_by_id[d].sensor)
-        t_rep = np.array(used)
+        t_rep = np.array(sorted(sched))
         x_true = TT.at(t_rep)[:, j]
         ok = np.isfinite(x_true[:, 0])
-        b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], motion)
         t_rows = np.array([rows[i].t for i in idx])
-        k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
-        sq_bound += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
-        sq_filter_bound += float(np.sum(b.filter_rmse_pos_m[k] ** 2))
-        n_bound += len(k)
+        for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0))), ("fixed", motion)):
+            b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo)
+            k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
+            if which == "adaptive":
+                sq_bound += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+                sq_filter_bound += float(np.sum(b.filter_rmse_pos_m[k] ** 2))
+            else:
+                sq_bound_fixed += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+        n_bound += len(t_rows)
     pcrlb_s = float(np.sqrt(sq_bound / max(n_bound, 1)))
+    pcrlb_fixed = float(np.sqrt(sq_bound_fixed / max(n_bound, 1)))
     pcrlb_f = float(np.sqrt(sq_filter_bound / max(n_bound, 1)))
     lo3, hi3 = nees_interval(len(es), 3)
     lo6, hi6 = nees_interval(len(es), 6)
@@ -155,20 +173,26 @@ def section_passive(quick: bool):
         "rows": len(es),
         "rmse_filter_m": rmse(ef),
         "rmse_rts_m": rmse(er),
-        "rmse_smoothed_m": rmse(es),
-        "pcrlb_smoothing_rmse_m": pcrlb_s,
-        "pcrlb_filtering_rmse_m": pcrlb_f,
-        "ratio_smoothed_over_filter": rmse(es) / rmse(ef),
-        "ratio_smoothed_over_rts": rmse(es) / rmse(er),
-        "ratio_smoothed_over_pcrlb": rmse(es) / pcrlb_s,
-        "nees_pos_smoothed": nees(es, Ps, 3),
+        "rmse_smoothed_m": rmse(ex),
+        "pcrlb_smoothing_rmse_m": pcrlb_fixed,
+        "ratio_smoothed_over_filter": rmse(ex) / rmse(ef),
+        "ratio_smoothed_over_rts": rmse(ex) / rmse(er),
+        "ratio_smoothed_over_pcrlb": rmse(ex) / pcrlb_fixed,
+        "nees_pos_smoothed": nees(ex, Px, 3),
         "nees_pos_interval_95": [lo3, hi3],
-        "nees6_smoothed": nees(es, Ps, 6),
+        "nees6_smoothed": nees(ex, Px, 6),
         "nees6_interval_95": [lo6, hi6],
         "nees_pos_filter": nees(ef, Pf, 3),
         "nees_pos_rts": nees(er, Pr, 3),
+        "adaptive_q": {"q_scale_per_track": {str(k): v for k, v in scales.items()},
+                       "rmse_smoothed_m": rmse(es), "ratio_over_filter": rmse(es) / rmse(ef),
+                       "ratio_over_rts": rmse(es) / rmse(er), "pcrlb_smoothing_rmse_m": pcrlb_s,
+                       "ratio_over_pcrlb": rmse(es) / pcrlb_s, "nees_pos": nees(es, Ps, 3),
+                       "nees6": nees(es, Ps, 6), "smooth_s": t_smooth},
+        "pcrlb_filtering_rmse_m_rms_incl_start": pcrlb_f,
+        "smooth_s": t_fixed,
+        "rts_with_the_smoother_q_rmse_m": rmse(er2),
         "track_s": t_track,
-        "smooth_s": t_smooth,
         "issues": [str(i) for i in rep.issues][:10],
     }
     return out, (site, dets, rows, truth, TT, match)

@@ -146,3 +146,15 @@ def test_optimiser_stops_at_its_time_limit_and_says_so():
     both = rows + [replace(r, track=2) for r in rows]
     rep = smooth_tracks(site, dets, both, motion=CV, total_time_limit_s=1e-9)
     assert sum("total time limit" in str(i) for i in rep.issues) == 2 and rep.tracks == both  # filter rows kept
+
+
+def test_evidence_picks_a_larger_process_noise_for_a_manoeuvring_target():
+    # truth with q = 8 (and a smoother told q = 1): the evidence must prefer the larger scales
+    site = passive_site(rf_el=True)
+    dets, X, rows = recording(site, duration_s=20.0, seed=8, q_mps2=8.0)
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV, q_scales=(0.25, 1.0, 4.0, 16.0))
+    assert res.q_scale in (4.0, 16.0) and res.states[0].extra["q_scale"] == res.q_scale
+    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV)
+    e_a, _ = errors(res.states, X)
+    e_f, _ = errors(fixed.states, X)
+    assert np.sum(e_a**2) < np.sum(e_f**2)

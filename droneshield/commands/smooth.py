@@ -1,7 +1,7 @@
 """``droneshield smooth``: factor-graph smoothing of recorded tracks.
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
-                       [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--max-iterations 30] [--time-limit-s 30]
+                       [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
 
 Writes the same ``tracks.jsonl`` format: every input row, with each track's
 state and covariance replaced by the smoothed ones (``"smoothed": true`` in
@@ -18,6 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+#: process-noise scales tried per track under --adapt-q (powers of two around the default model)
+ADAPT_Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
 HELP = "smooth recorded tracks with a GTSAM factor graph: tracks.jsonl -> smoothed tracks.jsonl"
 
@@ -40,6 +43,8 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
                         help="constant-velocity horizontal acceleration noise spectral density, m^2/s^3 (default 3)")
     parser.add_argument("--q-vertical-mps2", type=float, default=0.3,
                         help="vertical spectral density, m^2/s^3 (default 0.3: drones hold altitude)")
+    parser.add_argument("--adapt-q", action="store_true",
+                        help="per track, pick the process-noise scale (1/8 .. 8 x) of highest evidence (7 solves)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
     parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
 
@@ -86,10 +91,12 @@ def smooth_rows(site, detections, tracks, args):
     """(rows, issues, summary dict) of the factor-graph smoother with the command's options."""
     from droneshield.tracking.smoothing import smooth_tracks
 
+    scales = ADAPT_Q_SCALES if getattr(args, "adapt_q", False) else None
     rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
-                        max_iterations=args.max_iterations, time_limit_s=args.time_limit_s)
+                        max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales)
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
+               **({"q_scale": {str(k): r.q_scale for k, r in rep.results.items()}} if scales else {}),
                "iterations": {str(k): r.solve.iterations for k, r in rep.results.items() if r.solve is not None},
                "issues": len(rep.issues)}
     return rep.tracks, rep.issues, summary

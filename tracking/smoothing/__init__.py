@@ -11,9 +11,12 @@ degrees at the API, radians inside the factors.
 * :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
 """
 from .batch import (
+    ScaledMotion,
     SmoothedTrack,
     SmoothingIssue,
     SmoothingReport,
+    default_motion,
+    log_evidence,
     smooth_track,
     smooth_tracks,
 )
@@ -34,6 +37,7 @@ __all__ = [
     "EmitterEstimate",
     "FixedLagSmoother",
     "LeastSquaresProblem",
+    "ScaledMotion",
     "SensorCalibration",
     "SmoothedTrack",
     "SmoothingIssue",
@@ -41,8 +45,10 @@ __all__ = [
     "apply_calibration",
     "calibrate_sensors",
     "corrected_site",
+    "default_motion",
     "error_ellipse",
     "locate_emitter",
+    "log_evidence",
     "rts_smooth",
     "rts_smooth_tracks",
     "smooth_track",

@@ -94,6 +94,7 @@ class SmoothedTrack:
     solve: SolveResult | None = None
     n_detections: int = 0
     issues: tuple = ()
+    q_scale: float | None = None
 
 
 @dataclass(frozen=True)
@@ -257,6 +258,51 @@ def _rows(graph: TrackGraph, X: np.ndarray, P: np.ndarray, var_pos: Mapping[int,
     return out
 
 
+@dataclass(frozen=True)
+class ScaledMotion:
+    """A motion model with its process noise multiplied by ``scale`` (same F): ``Q' = scale * Q``."""
+
+    motion: Any
+    scale: float
+
+    @property
+    def state_dim(self) -> int:
+        return self.motion.state_dim
+
+    @property
+    def name(self) -> str:
+        return f"{getattr(self.motion, 'name', 'motion')}*{self.scale:g}"
+
+    def transition(self, dt_s):
+        return self.motion.transition(dt_s)
+
+    def process_noise(self, dt_s):
+        return self.scale * np.asarray(self.motion.process_noise(dt_s), dtype=float)
+
+
+def log_evidence(problem: LeastSquaresProblem, x: np.ndarray, graph: TrackGraph, motion, prior_cov) -> float:
+    r"""Laplace approximation of :math:`\log p(z \mid \text{motion model})` at the optimum ``x`` (up to a constant).
+
+    .. math::
+        \log p(z) \approx -c(x^*) + \log\lvert\det W_{prior}\rvert - \log\lvert\det R_{post}\rvert
+
+    :math:`c` the (robust) cost, :math:`W_{prior}` the square-root information of
+    the prior and motion factors (block triangular: :math:`\det W_0 \prod \det W_k`),
+    :math:`R_{post}` the QR factor of the linearised system at ``x`` (GTSAM
+    sequential elimination). Terms that do not depend on the motion model
+    (measurement normalisers) are dropped, so values compare models of one track.
+    """
+    import gtsam
+
+    bn = problem.linearise(x).eliminateSequential(function=gtsam.EliminateQR)
+    ld_post = sum(float(np.sum(np.log(np.abs(np.diag(bn.at(i).R()))))) for i in range(bn.size()))
+    Q = np.asarray(motion.process_noise(np.diff(graph.t_s)), dtype=float)[:, :6, :6] if len(graph.t_s) > 1 else None
+    ld_prior = -0.5 * float(np.linalg.slogdet(prior_cov)[1])
+    if Q is not None:
+        ld_prior -= 0.5 * float(np.sum(np.linalg.slogdet(Q + np.eye(6)[None] * 1e-12)[1]))
+    return -problem.cost(x) + ld_prior - ld_post
+
+
 def smooth_track(
     site: Site,
     snaps: Sequence[TrackState],
@@ -266,17 +312,44 @@ def smooth_track(
     max_iterations: int = 30,
     time_limit_s: float = 30.0,
     prior_inflation: float = 100.0,
+    q_scales: Sequence[float] | None = None,
 ) -> SmoothedTrack:
-    """Smooth one track (its rows, any order) against the detections it used; never raises on bad data."""
+    """Smooth one track (its rows, any order) against the detections it used; never raises on bad data.
+
+    ``q_scales``: try the motion model with its process noise scaled by each
+    factor and keep the one of highest Laplace evidence (:func:`log_evidence`):
+    an empirical-Bayes choice of the track's manoeuvrability (costs one solve
+    per scale). The chosen scale is in each row's ``extra["q_scale"]``.
+    """
     if kernel not in KERNELS:
         raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
     snaps = sorted(snaps, key=lambda s: s.t)
     track = snaps[0].track
-    problem = LeastSquaresProblem()
-    graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation)
-    if graph.n_detections < 2:
-        return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
-    result = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+    motion = default_motion() if motion is None else motion
+    best = None
+    start = time.perf_counter()
+    for scale in (q_scales or [None]):
+        m = motion if scale is None else ScaledMotion(motion, float(scale))
+        problem = LeastSquaresProblem()
+        graph = add_track_graph(problem, site, snaps, det_by_id, m, kernel, prior_inflation)
+        if graph.n_detections < 2:
+            return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
+        left = max(time_limit_s - (time.perf_counter() - start), 1e-9)
+        result = problem.solve(max_iterations=max_iterations, time_limit_s=left)
+        if q_scales:
+            try:
+                ev = log_evidence(problem, result.x, graph, m, _spd(snaps[0].covariance_array * prior_inflation))
+            except (RuntimeError, ValueError):
+                ev = -np.inf
+            if not np.isfinite(ev):
+                ev = -np.inf
+        else:
+            ev = 0.0
+        if best is None or ev > best[0]:
+            best = (ev, scale, problem, graph, result)
+        if result.stop == "time_limit":
+            break
+    _, scale, problem, graph, result = best
     issues = list(graph.issues)
     if result.stop == "time_limit":
         issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached after {result.iterations} iterations; "
@@ -291,7 +364,10 @@ def smooth_track(
         return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
     X = problem.value(result.x, graph.state_vars)
     var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
-    return SmoothedTrack(track, _rows(graph, X, P, var_pos), True, result, graph.n_detections, tuple(issues))
+    rows = _rows(graph, X, P, var_pos)
+    if scale is not None:
+        rows = [replace(r, extra={**r.extra, "q_scale": float(scale)}) for r in rows]
+    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues), q_scale=scale)
 
 
 def smooth_tracks(
@@ -304,6 +380,7 @@ def smooth_tracks(
     time_limit_s: float = 30.0,
     total_time_limit_s: float | None = None,
     prior_inflation: float = 100.0,
+    q_scales: Sequence[float] | None = None,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
@@ -327,7 +404,7 @@ def smooth_tracks(
             continue
         order = sorted(idx, key=lambda i: rows[i].t)
         res = smooth_track(site, [rows[i] for i in order], det_by_id, motion, kernel, max_iterations,
-                           time_limit_s, prior_inflation)
+                           time_limit_s, prior_inflation, q_scales)
         results[track] = res
         issues.extend(res.issues)
         for i, s in zip(order, res.states):
