@@ -138,7 +138,7 @@ def test_sensor_with_no_detections_does_not_disturb_smoothing():
 
 def test_optimiser_stops_at_its_time_limit_and_says_so():
     site = passive_site()
-    dets, X, rows = recording(site, duration_s=20.0, seed=6)
+    dets, _X, rows = recording(site, duration_s=20.0, seed=6)
     far = [replace(r, position=(r.position[0] + 400.0, r.position[1] - 300.0, r.position[2])) for r in rows]
     res = smooth_track(site, far, {d.id: d for d in dets}, motion=CV, time_limit_s=1e-9)
     assert res.solve.stop == "time_limit" and res.solve.iterations == 0
