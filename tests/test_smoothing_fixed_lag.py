@@ -1,4 +1,6 @@
 """Online fixed-lag smoothing: bounded window, smoothed lagged states, bad input."""
+from dataclasses import replace
+
 import numpy as np
 from _smoothing_helpers import passive_site, recording
 from droneshield.tracking.motion import ConstantVelocity
@@ -63,8 +65,6 @@ def test_missing_detection_ids_and_deleted_tracks_are_handled():
     fl = FixedLagSmoother(site)
     fl.update(rows[:3], dets[:2])  # the third row's detection is not given
     assert any("not given" in str(i) for i in fl.issues)
-    from dataclasses import replace
-
     fl.update([replace(rows[3], status="deleted")], [])
     assert 1 not in fl.track_ids and fl.window(1) == []
     fl.update([replace(r, track=2) for r in rows[4:8]], dets[4:8])
@@ -73,7 +73,7 @@ def test_missing_detection_ids_and_deleted_tracks_are_handled():
 
 def test_rows_older_than_the_track_are_skipped_with_a_message():
     site = passive_site(rf_el=True)
-    dets, X, rows = recording(site, duration_s=6.0, seed=3)
+    dets, _X, rows = recording(site, duration_s=6.0, seed=3)
     fl = FixedLagSmoother(site)
     by_id = {d.id: d for d in dets}
     for r in rows[:10]:
@@ -82,3 +82,15 @@ def test_rows_older_than_the_track_are_skipped_with_a_message():
     fl.update([rows[2]], [by_id[i] for i in rows[2].detections])
     assert any("older than the track's last row" in str(i) for i in fl.issues)
     assert len(fl.window(1)) == n
+
+
+def test_a_detection_its_model_cannot_use_is_reported_and_the_scan_still_smoothed():
+    site = passive_site(rf_el=True)
+    dets, _X, rows = recording(site, duration_s=4.0, seed=4)
+    fl = FixedLagSmoother(site)
+    by_id = {d.id: d for d in dets}
+    for r in rows[:6]:
+        fl.update([r], [by_id[i] for i in r.detections])
+    bad = replace(by_id[rows[6].detections[0]], az_deg=None)
+    out = fl.update([rows[6]], [bad])
+    assert len(out) == 1 and any("lacks" in str(i) for i in fl.issues)

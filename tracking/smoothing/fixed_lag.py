@@ -162,10 +162,18 @@ class FixedLagSmoother:
             sensor = self._sensors[sid]
             try:
                 model, z = measurement_for(sensor, [it[0] for it in items])
-            except ValueError as exc:
-                for it in items:
-                    self.issues.append(SmoothingIssue(str(exc), None, it[0].id, sid))
-                continue
+            except ValueError:
+                good = []
+                for it in items:  # isolate the detections the model cannot use; keep the rest
+                    try:
+                        measurement_for(sensor, [it[0]])
+                        good.append(it)
+                    except ValueError as exc:
+                        self.issues.append(SmoothingIssue(str(exc), None, it[0].id, sid))
+                if not good:
+                    continue
+                items = good
+                model, z = measurement_for(sensor, [it[0] for it in items])
             X = np.array([it[2] for it in items])
             R = np.broadcast_to(model.R(), (len(items), model.dim, model.dim))
             sig = np.sqrt(np.einsum("nii->ni", R))
@@ -185,6 +193,15 @@ class FixedLagSmoother:
         except RuntimeError as exc:
             self.issues.append(SmoothingIssue(f"fixed-lag update failed ({str(exc).strip().splitlines()[0]}); "
                                               "scan skipped"))
+            for trk in list(self._tracks):  # forget this scan's keys so the bookkeeping matches the smoother
+                tk = self._tracks[trk]
+                keep = [i for i, k in enumerate(tk.keys) if k not in inserted]
+                if not keep:
+                    del self._tracks[trk]
+                    continue
+                tk.keys[:] = [tk.keys[i] for i in keep]
+                tk.times[:] = [tk.times[i] for i in keep]
+                tk.snaps[:] = [tk.snaps[i] for i in keep]
             return []
         self._forget_old()
         estimate = self._smoother.calculateEstimate()  # one back-substitution for all keys
