@@ -20,8 +20,12 @@ For each seed of the simulator's ``passive-only`` scenario:
   and left out of both bounds and of ``rmse_m_same_matches``.
 * ``nees_mean`` (6-D) with its 95% chi-square interval;
 * confirmation latency: for each drone, the time from its entry into the
-  coverage (``max_range_m``) of at least three sensors to its first match to a
-  confirmed track; the floor is every latency <= 10 s;
+  coverage (``max_range_m``) of at least three sensors to the first confirmed
+  track snapshot within ``--latency-gate-m`` (150 m) of it and nearer to it
+  than to any other drone (a track *of* that drone, however rough its first
+  estimate: az-only bearings from 2 km have tens of metres of cross-range
+  error); the floor is every latency <= 10 s. Also reported with the strict
+  definition (first CLEAR-MOT match within the 50 m cutoff);
 * false tracks per scan: confirmed tracks matched to no truth, averaged over
   the evaluation steps (10 Hz truth grid); the floor is <= 0.1.
 """
@@ -74,7 +78,26 @@ def pcrlb_along_truth(site, detections, table, q_mps2: float):
     return out
 
 
-def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: float):
+def first_confirmed_near(table, tracks, gate_m: float):
+    """Per truth id, the first time (s) a confirmed track snapshot lies within ``gate_m`` of it and is nearer
+    to it than to any other truth object (truth interpolated to the snapshot time)."""
+    snaps = sorted((s for s in tracks if s.status == "confirmed"), key=lambda s: s.t)
+    if not snaps or not table.ids:
+        return {}
+    t = np.array([s.t for s in snaps])
+    p = np.array([s.position for s in snaps], float)
+    tr = table.at(t)[..., :3]  # (S, N, 3)
+    d = np.linalg.norm(tr - p[:, None, :], axis=-1)
+    d = np.where(np.isnan(d), np.inf, d)
+    j = np.argmin(d, axis=1)
+    ok = d[np.arange(t.size), j] <= gate_m
+    out = {}
+    for k in np.flatnonzero(ok):
+        out.setdefault(table.ids[j[k]], float(t[k]))
+    return out
+
+
+def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: float, latency_gate_m: float):
     from droneshield.evaluation import TruthTable, crlb_rmse_m, evaluate_tracks
 
     sc = C.simulate("passive-only", seed, duration_s=duration_s, scan_period_s=batch_s)
@@ -96,14 +119,18 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         pcb.append(b[k])
     pcb = np.asarray(pcb)
     entry = coverage_entry_s(sc.site, table)
-    lat = {}
+    near = first_confirmed_near(table, ours.tracks, latency_gate_m)
+    lat, lat_strict = {}, {}
     for oid, t_in in entry.items():
         if t_in is None:
             continue
-        t_first = scores.first_match_t.get(oid)
+        t_first = near.get(oid)
         lat[oid] = None if t_first is None else max(0.0, t_first - t_in)
+        t_match = scores.first_match_t.get(oid)
+        lat_strict[oid] = None if t_match is None else max(0.0, t_match - t_in)
     never = [k for k, v in lat.items() if v is None]
     worst = max((v for v in lat.values() if v is not None), default=None)
+    worst_strict = None if any(v is None for v in lat_strict.values()) else max(lat_strict.values(), default=None)
     return {
         "seed": seed,
         "n_drones": s["n_truth"],
@@ -116,6 +143,9 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         "pcrlb_rmse_m": float(np.sqrt(np.mean(pcb[fin] ** 2))) if np.any(fin) else None,
         "confirm_latency_s": lat,
         "confirm_latency_max_s": worst,
+        "confirm_latency_gate_m": latency_gate_m,
+        "confirm_latency_clear_mot_s": lat_strict,
+        "confirm_latency_clear_mot_max_s": worst_strict,
         "never_confirmed": never,
         "time_per_scan": C.timing_summary(ours.scan_times_s),
         "stats": ours.stats,
@@ -129,12 +159,15 @@ def main(argv=None) -> int:
     p.add_argument("--cutoff-m", type=float, default=50.0)
     p.add_argument("--pcrlb-q", type=float, default=1.0, help="CV process-noise density of the PCRLB (m^2/s^3)")
     p.add_argument("--batch-s", type=float, default=0.5, help="detections handed to the tracker per call (s)")
+    p.add_argument("--latency-gate-m", type=float, default=150.0,
+                   help="a confirmed track within this of a drone (and nearest to it) counts as its confirmation")
     args = p.parse_args(argv)
     seeds = args.seeds or [args.seed]
     if args.quick:
         seeds, args.duration_s = seeds[:1], 15.0
     C.single_core()
-    runs = [run_seed(sd, args.duration_s, args.cutoff_m, args.pcrlb_q, args.batch_s) for sd in seeds]
+    runs = [run_seed(sd, args.duration_s, args.cutoff_m, args.pcrlb_q, args.batch_s, args.latency_gate_m)
+            for sd in seeds]
 
     def all_(f):
         return all(f(r) for r in runs)
@@ -143,6 +176,8 @@ def main(argv=None) -> int:
         "every_drone_confirmed_within_10s": all_(
             lambda r: not r["never_confirmed"] and r["confirm_latency_max_s"] is not None
             and r["confirm_latency_max_s"] <= 10.0),
+        "every_drone_matched_within_10s_at_cutoff": all_(
+            lambda r: r["confirm_latency_clear_mot_max_s"] is not None and r["confirm_latency_clear_mot_max_s"] <= 10.0),
         "false_tracks_per_scan_le_0.1": all_(lambda r: r["false_tracks_per_step"] is not None
                                              and r["false_tracks_per_step"] <= 0.1),
         "rmse_below_single_scan_crlb": all_(lambda r: r["rmse_m_same_matches"] is not None

@@ -69,8 +69,9 @@ def test_bench_smoke_passive_crlb_reports_the_bound_and_latency(capsys):
     for key in ("rmse_m", "crlb_rmse_m", "pcrlb_rmse_m", "nees_mean", "nees_interval_95", "confirm_latency_s",
                 "false_tracks_per_step"):
         assert key in run
-    assert set(res["acceptance"]) == {"every_drone_confirmed_within_10s", "false_tracks_per_scan_le_0.1",
-                                      "rmse_below_single_scan_crlb", "nees_inside_95_interval"}
+    assert set(res["acceptance"]) == {"every_drone_confirmed_within_10s", "every_drone_matched_within_10s_at_cutoff",
+                                      "false_tracks_per_scan_le_0.1", "rmse_below_single_scan_crlb",
+                                      "nees_inside_95_interval"}
 
 
 def test_bench_smoke_memory_stream_reports_start_and_end_rss(capsys):
