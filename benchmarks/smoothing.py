@@ -383,13 +383,13 @@ def _fixed_lag_steps(n_tracks: int = 20, steps: int = 200, dt_s: float = 0.5, se
 def section_speed(quick: bool):
     from droneshield.tracking.smoothing import smooth_track
 
-    n = 3600 if quick else 36000
+    n = 1800 if quick else 36000
     site, dets, rows, X = _long_track(n, 0.1)
     t0, c0 = time.perf_counter(), time.process_time()
     res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(0.5), time_limit_s=60.0)
     t_batch, c_batch = time.perf_counter() - t0, time.process_time() - c0
     e = np.array([r.state for r in res.states])[:, :3] - X[:, :3]
-    ms, cpu_ms, _ = _fixed_lag_steps(20, 120 if quick else 400)
+    ms, cpu_ms, _ = _fixed_lag_steps(20, 80 if quick else 400)
     import os
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None

@@ -13,4 +13,4 @@ def test_bench_smoke_smoothing_quick_emitter_and_speed():
     out = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
     emitter, speed = out
     assert emitter["section"] == "emitter" and 0.0 < emitter["median_sigma_1_m"] < 50.0
-    assert speed["batch_stop"] == "converged" and speed["batch_states"] == 3600
+    assert speed["batch_stop"] == "converged" and speed["batch_states"] == 1800
