@@ -2,7 +2,9 @@
 
 Every benchmark prints ONE JSON object on stdout and accepts ``--quick`` for a
 CI smoke run. Times are wall-clock seconds of the tracking call alone
-(``time.perf_counter``), never of simulation or evaluation. Frame: ENU metres.
+(``time.perf_counter``), never of simulation or evaluation; next to it the
+thread's CPU time per call (``time.thread_time``): what the call costs on one
+core whatever else shares the machine. Frame: ENU metres.
 """
 from __future__ import annotations
 
@@ -101,9 +103,10 @@ def sensor_scans(detections: Iterable[Detection]) -> list[list[Detection]]:
 @dataclass
 class OursRun:
     tracks: list[TrackState]
-    scan_times_s: list[float]
+    scan_times_s: list[float]  # wall clock per call
     stats: dict[str, Any]
     n_scans: int
+    scan_cpu_s: list[float] | None = None  # this thread's CPU time per call (immune to other processes' load)
 
 
 def run_ours(site, batches: Sequence[Sequence[Detection]], config: Any = None, **overrides) -> OursRun:
@@ -113,13 +116,16 @@ def run_ours(site, batches: Sequence[Sequence[Detection]], config: Any = None, *
     tracker = Tracker(site, config, **overrides)
     out: list[TrackState] = []
     times: list[float] = []
+    cpu: list[float] = []
     for batch in batches:
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         snaps = tracker.process(batch)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         out.extend(snaps)
     out.extend(tracker.flush())
-    return OursRun(out, times, dict(tracker.stats), len(batches))
+    return OursRun(out, times, dict(tracker.stats), len(batches), cpu)
 
 
 def timing_summary(times_s: Sequence[float]) -> dict[str, float]:

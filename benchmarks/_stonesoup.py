@@ -33,7 +33,8 @@ _SS_TO_ENU = [0, 2, 4, 1, 3, 5]  # Stone Soup index of e, n, u, ve, vn, vu
 @dataclass
 class StoneSoupRun:
     tracks: list[TrackState]
-    scan_times_s: list[float]
+    scan_times_s: list[float]  # wall clock per scan
+    scan_cpu_s: list[float] | None = None  # this thread's CPU time per scan
 
 
 def run_stonesoup(
@@ -98,6 +99,7 @@ def run_stonesoup(
     tracks = set()
     out: list[TrackState] = []
     times: list[float] = []
+    cpu: list[float] = []
     ids = {}
     for batch in batches:
         dets = set()
@@ -109,6 +111,7 @@ def run_stonesoup(
         if not dets:
             continue
         t_scan = max(d.timestamp for d in dets)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         associations = associator.associate(tracks, dets, t_scan)
         used = set()
@@ -124,6 +127,7 @@ def run_stonesoup(
         new = initiator.initiate(dets - used, t_scan)
         tracks |= new
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         for track in list(updated) + list(new):
             st = track.state
             x = np.asarray(st.state_vector, float).ravel()[_SS_TO_ENU]
@@ -139,7 +143,7 @@ def run_stonesoup(
                     covariance=tuple(map(tuple, P)),
                 )
             )
-    return StoneSoupRun(out, times)
+    return StoneSoupRun(out, times, cpu)
 
 
 def tune_stonesoup(radars, batches, q_grid: Sequence[float], score) -> tuple[float, StoneSoupRun, dict]:

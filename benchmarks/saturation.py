@@ -12,6 +12,8 @@ fed to our tracker twice, single-threaded (BLAS limited to one thread):
 * ``per_window``: every sensor's detections of one radar period (1 s) in a
   single call, the heaviest way to batch, for reference.
 
+Wall time and the thread's CPU time are both reported (on a shared machine
+the CPU time is what one core spends; the wall time also waits for others).
 GOSPA / RMSE / MOTA / tracks (of the per-sensor-scan run, 1 s evaluation
 steps, drones only) show the load was really tracked.
 """
@@ -51,6 +53,7 @@ def main(argv=None) -> int:
         rows.append({
             "n_targets": n, "n_detections": len(sc.detections), "n_clutter": clutter,
             "per_sensor_scan": per_scan,
+            "per_sensor_scan_cpu": C.timing_summary(ours.scan_cpu_s),
             "radar_scans_only": C.timing_summary(radar_times),
             "per_window": C.timing_summary(win.scan_times_s),
             "gospa_mean": s["gospa_mean"], "rmse_m": s["rmse_m"], "mota": s["mota"],
@@ -60,8 +63,11 @@ def main(argv=None) -> int:
     acc = None
     if at300:
         t = at300["per_sensor_scan"]
+        tc = at300["per_sensor_scan_cpu"]
         acc = {"median_ms": t["median_ms"], "p99_ms": t["p99_ms"],
-               "median_le_50ms": t["median_ms"] <= 50.0, "p99_le_100ms": t["p99_ms"] <= 100.0}
+               "median_le_50ms": t["median_ms"] <= 50.0, "p99_le_100ms": t["p99_ms"] <= 100.0,
+               "cpu_median_ms": tc["median_ms"], "cpu_p99_ms": tc["p99_ms"],
+               "cpu_median_le_50ms": tc["median_ms"] <= 50.0, "cpu_p99_le_100ms": tc["p99_ms"] <= 100.0}
     C.emit({"benchmark": "saturation", "scenario": "saturation-300", "seed": args.seed, "window_s": args.window_s,
             "duration_s": args.duration_s, "quick": bool(args.quick), "rows": rows, "acceptance": acc})
     return 0

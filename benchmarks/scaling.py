@@ -41,6 +41,7 @@ def main(argv=None) -> int:
         s = evaluate_tracks(sc.truth, ours.tracks, cutoff_m=args.cutoff_m, eval_times_s=steps).summary()
         row = {"n_targets": n, "n_detections": len(sc.detections), "n_scans": len(batches),
                "ours": C.timing_summary(ours.scan_times_s),
+               "ours_cpu": C.timing_summary(ours.scan_cpu_s),
                "ours_gospa_mean": s["gospa_mean"],
                # GOSPA^2 sums per-target terms, so GOSPA / sqrt(n) is the RMS contribution of one target
                "ours_gospa_per_sqrt_target": C.ratio(s["gospa_mean"], np.sqrt(n)),
@@ -49,7 +50,9 @@ def main(argv=None) -> int:
         if n in args.stonesoup_sizes:
             ss = run_stonesoup(sc.radars, batches, args.stonesoup_q)
             row["stonesoup"] = C.timing_summary(ss.scan_times_s)
+            row["stonesoup_cpu"] = C.timing_summary(ss.scan_cpu_s)
             row["time_ratio_ours_over_stonesoup"] = C.ratio(row["ours"]["mean_ms"], row["stonesoup"]["mean_ms"])
+            row["cpu_ratio_ours_over_stonesoup"] = C.ratio(row["ours_cpu"]["mean_ms"], row["stonesoup_cpu"]["mean_ms"])
         rows.append(row)
     C.emit({"benchmark": "scaling", "scenario": C.RADAR_SCENARIO, "seed": args.seed, "duration_s": args.duration_s,
             "quick": bool(args.quick), "rows": rows})

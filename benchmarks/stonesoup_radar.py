@@ -59,19 +59,24 @@ def main(argv=None) -> int:
         again = C.run_ours(sc.site, batches)
         if sum(again.scan_times_s) > sum(ours.scan_times_s):
             ours.scan_times_s = again.scan_times_s
+        if sum(again.scan_cpu_s) > sum(ours.scan_cpu_s):
+            ours.scan_cpu_s = again.scan_cpu_s
         t_ours, t_ss = C.timing_summary(ours.scan_times_s), C.timing_summary(ss.scan_times_s)
+        c_ours, c_ss = C.timing_summary(ours.scan_cpu_s), C.timing_summary(ss.scan_cpu_s)
         results.append({
             "n_targets": n,
             "n_scans": len(batches),
             "n_detections": len(sc.detections),
-            "ours": {**C.metric_subset(ours_s), "time_per_scan": t_ours, "stats": ours.stats},
-            "stonesoup": {**C.metric_subset(ss_s), "time_per_scan": t_ss, "q_best_mps2": q,
+            "ours": {**C.metric_subset(ours_s), "time_per_scan": t_ours, "cpu_per_scan": c_ours,
+                     "stats": ours.stats},
+            "stonesoup": {**C.metric_subset(ss_s), "time_per_scan": t_ss, "cpu_per_scan": c_ss, "q_best_mps2": q,
                           "gospa_by_q": {str(k): v for k, v in gospa_by_q.items()}},
             "ratios_ours_over_stonesoup": {
                 "gospa_mean": C.ratio(ours_s["gospa_mean"], ss_s["gospa_mean"]),
                 "rmse_m": C.ratio(ours_s["rmse_m"], ss_s["rmse_m"]),
                 "time_per_scan_mean": C.ratio(t_ours["mean_ms"], t_ss["mean_ms"]),
                 "time_per_scan_median": C.ratio(t_ours["median_ms"], t_ss["median_ms"]),
+                "cpu_per_scan_mean": C.ratio(c_ours["mean_ms"], c_ss["mean_ms"]),
             },
         })
     at50 = next((r for r in results if r["n_targets"] == 50), None)
