@@ -599,6 +599,12 @@ class Tracker:
             # shown absence (closely spaced targets): no miss is counted for it.
             shadowed = np.zeros(N, bool)
             shadowed[pt[used_det[pdet]]] = True
+            # ... but a tentative track must earn confirmation with detections no other
+            # track explains: a scan whose only gated detections went to other tracks
+            # is, under its "new target" hypothesis, a miss (probability 1 - P_D). A
+            # duplicate of a tracked target never gets its own detection and so dies;
+            # a real new target beside a tracked one brings its own detection.
+            shadowed &= (c["status"] == CONFIRMED) | (c["group"] >= 0)
             # Only a sensor that has detected a track before can miss it: a sensor that
             # cannot see this target at all (no RF link, out of its field of view in
             # practice) says nothing about it.
