@@ -49,6 +49,9 @@ DEFAULT_CONFIRM: Mapping[str, Any] = {
     "n": 5,
     # Alternatively confirm when the log-likelihood-ratio score reaches this (None: use M-of-N).
     "llr_confirm": None,
+    # ... and only once the track's hits locate it: two radar/ADS-B reports, or bearings
+    # of init.min_sensors distinct passive sensors (see Tracker._localised).
+    "require_localised": True,
 }
 
 DEFAULT_DELETE: Mapping[str, Any] = {

@@ -77,6 +77,8 @@ REJECT_REASONS = (
 )
 
 _REQUIRED = {"rf": ("az_deg",), "acoustic": ("az_deg",), "radar": ("az_deg", "range_m"), "camera": ("bbox",), "adsb": ()}
+# Sensor types whose single report fixes a 3-D point (range or position measured).
+_LOCALISING = ("radar", "adsb")
 _NUMERIC = ("t", "confidence", "az_deg", "el_deg", "range_m", "lat", "lon", "alt_m",
             "sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_px", "sigma_pos_m")
 
@@ -198,6 +200,9 @@ class Tracker:
         self._sensor_pos = np.array([s.position for s in site.sensors], float).reshape(-1, 3)
         self._sensor_range = np.array([s.max_range_m for s in site.sensors], float)
         self._n_sensors = len(site.sensors)
+        passive = [i for i, s in enumerate(site.sensors) if s.type not in _LOCALISING]
+        self._passive_bits = sum(1 << i for i in passive)
+        self._n_passive = len(passive)
         if self._n_sensors > 64:
             raise ValueError(f"the tracker supports at most 64 sensors per site, got {self._n_sensors}")
         self.motion = resolve("motion", cfg.motion)
@@ -252,6 +257,7 @@ class Tracker:
             llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
+            n_loc=np.zeros(0, np.int64),
         )
         return cols
 
@@ -622,6 +628,8 @@ class Tracker:
             c["t"][updated] = t
             c["t_hit"][updated] = t
             c["smask"][updated] |= bit
+            if sensor.type in _LOCALISING:
+                c["n_loc"][updated] += 1
             # Consecutive misses of a track: the fewest among the sensors that have seen it.
             c["misses"] = self._lost_count(c)
             self._used_ids = {}
@@ -751,7 +759,7 @@ class Tracker:
         lam_max = 0.5 * (a_ + d_) + np.sqrt(0.25 * (a_ - d_) ** 2 + b_**2)
         vague = lam_max > rules.max_position_sigma_m**2
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
-        newly = tent & rules.confirms(c["hist"], c["llr"])
+        newly = tent & rules.confirms(c["hist"], c["llr"]) & self._localised(c)
         c["status"][newly] = CONFIRMED
         self.stats["tracks_confirmed"] += int(newly.sum())
         dt = t - c["t_hit"]
@@ -773,6 +781,24 @@ class Tracker:
         if emit and len(upd):
             self._emit.extend(self._snapshots(c, upd, self._used_ids))
         self._remove(drop | kill | (c["status"] == DELETED), kill | (drop & conf), t, emit)
+
+    def _localised(self, c) -> np.ndarray:
+        """Bool per track: its detections fix a point, not just a direction.
+
+        A bearing is explained by any point on its ray, so hits of one passive
+        sensor confirm only that *something* lies in that direction -- typically
+        a target already tracked, whose bearings then confirm a radar false alarm
+        or a range hypothesis on the same ray. A track may confirm only when the
+        hits it earned locate it: two reports of a range-measuring sensor (radar,
+        ADS-B; the birth report counts), or bearings of ``init.min_sensors``
+        distinct passive sensors (fewer when the site has fewer), whose rays
+        must intersect at the track for all of them to have gated it.
+        """
+        if not self.config.confirm["require_localised"]:
+            return np.ones(len(c["id"]), bool)
+        passive = np.bitwise_count(c["smask"] & np.uint64(self._passive_bits)).astype(np.int64)
+        need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 1)
+        return (c["n_loc"] >= 2) | (passive >= need)
 
     def _duplicates(self, gone: np.ndarray) -> np.ndarray:
         """Tracks that duplicate a better one (same target): the younger, or the tentative, of a pair.
@@ -866,6 +892,7 @@ class Tracker:
             t_hit=np.array([b.t for b in born], float),
             smask=np.array([self._sensor_bits(b.detections) for b in born], np.uint64),
             smiss=np.zeros((k, self._n_sensors), np.int64),
+            n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
