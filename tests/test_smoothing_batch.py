@@ -158,3 +158,27 @@ def test_evidence_picks_a_larger_process_noise_for_a_manoeuvring_target():
     e_a, _ = errors(res.states, X)
     e_f, _ = errors(fixed.states, X)
     assert np.sum(e_a**2) < np.sum(e_f**2)
+
+
+def test_evidence_picks_a_larger_vertical_process_noise_for_a_climbing_target_only():
+    # truth q = 8 on every axis, the smoother told q = 1 horizontally and 0.1 vertically: the vertical sweep
+    # must raise the up-axis scale, and the result must beat the fixed model
+    site = passive_site(rf_el=True)
+    dets, X, rows = recording(site, duration_s=20.0, seed=8, q_mps2=8.0)
+    cv = ConstantVelocity(1.0, q_vertical_mps2=0.1)
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=cv, q_scales=(1.0, 4.0, 16.0),
+                       q_vertical_scales=(1.0, 4.0, 16.0, 64.0, 256.0))
+    assert res.q_vertical_scale >= 16.0 and res.states[0].extra["q_vertical_scale"] == res.q_vertical_scale
+    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=cv)
+    e_a, _ = errors(res.states, X)
+    e_f, _ = errors(fixed.states, X)
+    assert np.sum(e_a**2) < np.sum(e_f**2)
+
+
+def test_per_axis_scaled_cv_equals_cv_with_the_scaled_densities():
+    from droneshield.tracking.smoothing import ScaledMotion
+
+    dt = np.array([0.01, 0.5, 2.0])
+    got = ScaledMotion(ConstantVelocity(3.0, q_vertical_mps2=0.3), 4.0, 16.0).process_noise(dt)
+    want = ConstantVelocity(12.0, q_vertical_mps2=4.8).process_noise(dt)
+    assert np.allclose(got, want, rtol=1e-12, atol=0.0)

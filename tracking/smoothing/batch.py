@@ -95,6 +95,7 @@ class SmoothedTrack:
     n_detections: int = 0
     issues: tuple = ()
     q_scale: float | None = None
+    q_vertical_scale: float | None = None
 
 
 @dataclass(frozen=True)
@@ -260,10 +261,18 @@ def _rows(graph: TrackGraph, X: np.ndarray, P: np.ndarray, var_pos: Mapping[int,
 
 @dataclass(frozen=True)
 class ScaledMotion:
-    """A motion model with its process noise multiplied by ``scale`` (same F): ``Q' = scale * Q``."""
+    """A motion model with its process noise scaled (same F).
+
+    ``Q' = scale * Q``; with ``vertical_scale`` the up axis (state components
+    2 and 5, ENU) is scaled by ``vertical_scale`` instead: ``Q' = S Q S`` with
+    ``S = diag(sqrt(s_h), sqrt(s_h), sqrt(s_v), sqrt(s_h), sqrt(s_h), sqrt(s_v))``
+    (for CV that is exactly the white-noise acceleration density of each axis
+    times its scale).
+    """
 
     motion: Any
     scale: float
+    vertical_scale: float | None = None
 
     @property
     def state_dim(self) -> int:
@@ -271,13 +280,19 @@ class ScaledMotion:
 
     @property
     def name(self) -> str:
-        return f"{getattr(self.motion, 'name', 'motion')}*{self.scale:g}"
+        base = f"{getattr(self.motion, 'name', 'motion')}*{self.scale:g}"
+        return base if self.vertical_scale is None else f"{base}/v*{self.vertical_scale:g}"
 
     def transition(self, dt_s):
         return self.motion.transition(dt_s)
 
     def process_noise(self, dt_s):
-        return self.scale * np.asarray(self.motion.process_noise(dt_s), dtype=float)
+        Q = np.asarray(self.motion.process_noise(dt_s), dtype=float)
+        if self.vertical_scale is None:
+            return self.scale * Q
+        s = np.full(Q.shape[-1], np.sqrt(self.scale))
+        s[[2, 5]] = np.sqrt(self.vertical_scale)
+        return Q * s[:, None] * s[None, :]
 
 
 def log_evidence(problem: LeastSquaresProblem, x: np.ndarray, graph: TrackGraph, motion, prior_cov) -> float:
@@ -313,43 +328,88 @@ def smooth_track(
     time_limit_s: float = 30.0,
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
+    q_vertical_scales: Sequence[float] | None = None,
 ) -> SmoothedTrack:
     """Smooth one track (its rows, any order) against the detections it used; never raises on bad data.
 
     ``q_scales``: try the motion model with its process noise scaled by each
     factor and keep the one of highest Laplace evidence (:func:`log_evidence`):
     an empirical-Bayes choice of the track's manoeuvrability (costs one solve
-    per scale). The chosen scale is in each row's ``extra["q_scale"]``.
+    per scale). ``q_vertical_scales``: scale the up axis separately (a drone
+    that climbs and descends needs a vertical density of its own, one that
+    cruises level almost none): coordinate ascent on the evidence — the
+    horizontal scale (``q_scales``, default 1 only) with the vertical one at 1,
+    then the vertical scale, then the horizontal again. The chosen scales are
+    in each row's ``extra["q_scale"]`` (and ``extra["q_vertical_scale"]``).
     """
     if kernel not in KERNELS:
         raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
     snaps = sorted(snaps, key=lambda s: s.t)
     track = snaps[0].track
     motion = default_motion() if motion is None else motion
+    adaptive = bool(q_scales) or bool(q_vertical_scales)
+    h_grid = [float(a) for a in (q_scales or [1.0])]
+    v_grid = [float(a) for a in q_vertical_scales] if q_vertical_scales else None
+    tried: dict[tuple, tuple] = {}
     best = None
     start = time.perf_counter()
-    for scale in (q_scales or [None]):
-        m = motion if scale is None else ScaledMotion(motion, float(scale))
+    prior_cov = _spd(snaps[0].covariance_array * prior_inflation)
+
+    def attempt(h, v):
+        """Solve with scales (h, v) (cached); returns the entry or None when the track cannot be smoothed."""
+        nonlocal best
+        if (h, v) in tried:
+            return tried[(h, v)]
+        if not adaptive:
+            m = motion
+        else:
+            m = ScaledMotion(motion, h) if v is None else ScaledMotion(motion, h, v)
         problem = LeastSquaresProblem()
         graph = add_track_graph(problem, site, snaps, det_by_id, m, kernel, prior_inflation)
         if graph.n_detections < 2:
-            return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
+            return None
         left = max(time_limit_s - (time.perf_counter() - start), 1e-9)
-        result = problem.solve(max_iterations=max_iterations, time_limit_s=left)
-        if q_scales:
+        # warm start from the best solution so far (same graph layout, only Q differs)
+        x0 = best[4].x if best is not None else None
+        result = problem.solve(x0=x0, max_iterations=max_iterations, time_limit_s=left)
+        ev = 0.0
+        if adaptive:
             try:
-                ev = log_evidence(problem, result.x, graph, m, _spd(snaps[0].covariance_array * prior_inflation))
+                ev = log_evidence(problem, result.x, graph, m, prior_cov)
             except (RuntimeError, ValueError):
                 ev = -np.inf
             if not np.isfinite(ev):
                 ev = -np.inf
-        else:
-            ev = 0.0
+        entry = (ev, (h, v), problem, graph, result)
+        tried[(h, v)] = entry
         if best is None or ev > best[0]:
-            best = (ev, scale, problem, graph, result)
-        if result.stop == "time_limit":
-            break
-    _, scale, problem, graph, result = best
+            best = entry
+        return entry
+
+    def sweep(pairs):
+        for h, v in pairs:
+            e = attempt(h, v)
+            if e is None:
+                return False
+            if e[4].stop == "time_limit":
+                return False
+        return True
+
+    if not adaptive:
+        if attempt(None, None) is None:
+            graph = add_track_graph(LeastSquaresProblem(), site, snaps, det_by_id, motion, kernel, prior_inflation)
+            return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
+    else:
+        v0 = None if v_grid is None else 1.0
+        ok = sweep([(h, v0) for h in h_grid])
+        if best is None:
+            graph = add_track_graph(LeastSquaresProblem(), site, snaps, det_by_id, motion, kernel, prior_inflation)
+            return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(graph.issues))
+        if ok and v_grid is not None:
+            ok = sweep([(best[1][0], v) for v in v_grid])
+            if ok and len(h_grid) > 1:
+                sweep([(h, best[1][1]) for h in h_grid])
+    _, (scale, vscale), problem, graph, result = best
     issues = list(graph.issues)
     if result.stop == "time_limit":
         issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached after {result.iterations} iterations; "
@@ -366,8 +426,12 @@ def smooth_track(
     var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
     rows = _rows(graph, X, P, var_pos)
     if scale is not None:
-        rows = [replace(r, extra={**r.extra, "q_scale": float(scale)}) for r in rows]
-    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues), q_scale=scale)
+        add = {"q_scale": float(scale)}
+        if vscale is not None:
+            add["q_vertical_scale"] = float(vscale)
+        rows = [replace(r, extra={**r.extra, **add}) for r in rows]
+    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues), q_scale=scale,
+                         q_vertical_scale=vscale)
 
 
 def smooth_tracks(
@@ -381,6 +445,7 @@ def smooth_tracks(
     total_time_limit_s: float | None = None,
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
+    q_vertical_scales: Sequence[float] | None = None,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
@@ -404,7 +469,7 @@ def smooth_tracks(
             continue
         order = sorted(idx, key=lambda i: rows[i].t)
         res = smooth_track(site, [rows[i] for i in order], det_by_id, motion, kernel, max_iterations,
-                           time_limit_s, prior_inflation, q_scales)
+                           time_limit_s, prior_inflation, q_scales, q_vertical_scales)
         results[track] = res
         issues.extend(res.issues)
         for i, s in zip(order, res.states):
