@@ -157,7 +157,8 @@ def map_weights(
         obj = obj + cp.sum(cp.log(lo[neg] @ w_var))
     if partial.any():
         obj = obj + grad @ w_var
-    problem = cp.Problem(cp.Maximize(obj), [cp.sum(w_var) == 1])
+    # Scaled by 1/n (same maximiser): keeps the interior-point solver well conditioned for many incidents.
+    problem = cp.Problem(cp.Maximize(obj / max(len(y), 1)), [cp.sum(w_var) == 1])
     best = -np.inf
     it = 0
     for it in range(1, max_iter + 1):
@@ -168,9 +169,14 @@ def map_weights(
         try:
             problem.solve(solver=cp.CLARABEL)
         except cp.SolverError:
-            problem.solve(solver=cp.SCS, eps=1e-9)
-        if w_var.value is None:
-            raise RuntimeError(f"MAP weight solve failed: {problem.status}")
+            try:
+                problem.solve(solver=cp.SCS, eps=1e-7, max_iters=20000)
+            except cp.SolverError:
+                pass
+        if w_var.value is None or problem.status not in ("optimal", "optimal_inaccurate"):
+            if it == 1:
+                raise RuntimeError(f"MAP weight solve failed: {problem.status}")
+            break  # a later convex-concave step failed: keep the best iterate so far
         w_new = np.clip(np.asarray(w_var.value, float), 0.0, None)
         w_new = w_new / w_new.sum()
         if not partial.any():
