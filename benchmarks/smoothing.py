@@ -13,9 +13,12 @@ speed     1-hour 10 Hz track (36,000 states) batch time; fixed-lag step time wit
 
 Errors are per track row: each track is matched to the truth object nearest
 to it on median, and its rows are compared with that object's truth
-interpolated at the row times (ENU m). NEES uses the rows' covariances; its
-95% interval treats rows as independent, which they are not (a smoother's
-errors are correlated in time), so it is the usual optimistic interval.
+interpolated at the row times (ENU m). NEES uses the rows' covariances. Two
+95% intervals are reported: the usual one that treats rows as independent
+(far too narrow: a smoother's errors are correlated in time), and the one
+with the effective sample size of the correlated rows
+(:mod:`droneshield.tracking.smoothing.consistency`; its coverage is checked by
+Monte Carlo on a matched model in ``tests/test_smoothing_nees.py``).
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from droneshield.tracking.smoothing import (
     rts_smooth_tracks,
     smooth_tracks,
 )
+from droneshield.tracking.smoothing.consistency import nees_interval_correlated
 
 from droneshield.evaluation.pcrlb import trajectory_pcrlb
 from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
@@ -45,6 +49,7 @@ Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than head
 
 
 Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # per-track process-noise scales tried (evidence picks one)
+Q_VERTICAL_SCALES = (0.25, 1.0, 4.0, 16.0, 64.0)  # per-track up-axis scales tried after the horizontal sweep
 
 
 def _motion():
@@ -86,6 +91,16 @@ def errors(rows, match, skip_s: float = 0.0):
     return np.array(e).reshape(-1, 6), np.array(P).reshape(-1, 6, 6)
 
 
+def nees_series(rows, match, dim):
+    """Per matched track, the NEES of each row (time order) on the first ``dim`` state components."""
+    out = []
+    for m in match.values():
+        e, P = errors(rows, {0: m})
+        s = slice(0, dim)
+        out.append(np.einsum("ni,nij,nj->n", e[:, s], np.linalg.inv(P[:, s, s]), e[:, s]))
+    return out
+
+
 def rmse(e):
     return float(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1)))) if len(e) else float("nan")
 
@@ -120,16 +135,19 @@ def section_passive(quick: bool):
     t_track = time.perf_counter() - t0
     motion = _motion()
     t0 = time.perf_counter()
-    rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_scales=Q_SCALES)
+    rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_scales=Q_SCALES,
+                        q_vertical_scales=Q_VERTICAL_SCALES)
     t_smooth = time.perf_counter() - t0
     t0 = time.perf_counter()
     fixed = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
     t_fixed = time.perf_counter() - t0
     rts = rts_smooth_tracks(rows, motion=motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
+    vscales = {trk: (r.q_vertical_scale or 1.0) for trk, r in rep.results.items()}
     rts_same_q = []
     for trk, sc in scales.items():
-        rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk], motion=ScaledMotion(motion, sc))
+        rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk],
+                                        motion=ScaledMotion(motion, sc, vscales[trk]))
     TT = TruthTable.from_states(truth)
     match = _match(rows, TT)
     ef, Pf = errors(rows, match)
@@ -152,7 +170,8 @@ def section_passive(quick: bool):
         x_true = TT.at(t_rep)[:, j]
         ok = np.isfinite(x_true[:, 0])
         t_rows = np.array([rows[i].t for i in idx])
-        for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0))), ("fixed", motion)):
+        for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0), vscales.get(trk, 1.0))),
+                          ("fixed", motion)):
             b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo)
             k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
             if which == "adaptive":
@@ -164,6 +183,12 @@ def section_passive(quick: bool):
     pcrlb_s = float(np.sqrt(sq_bound / max(n_bound, 1)))
     pcrlb_fixed = float(np.sqrt(sq_bound_fixed / max(n_bound, 1)))
     pcrlb_f = float(np.sqrt(sq_filter_bound / max(n_bound, 1)))
+    lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(fixed.tracks, match, 3), 3)
+    lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(fixed.tracks, match, 6), 6)
+    alo3, ahi3, _ = nees_interval_correlated(nees_series(rep.tracks, match, 3), 3)
+    alo6, ahi6, _ = nees_interval_correlated(nees_series(rep.tracks, match, 6), 6)
+    per_track = {str(trk): round(nees(*errors(fixed.tracks, {trk: m}), 3), 3) for trk, m in match.items()}
+    per_track_a = {str(trk): round(nees(*errors(rep.tracks, {trk: m}), 3), 3) for trk, m in match.items()}
     lo3, hi3 = nees_interval(len(es), 3)
     lo6, hi6 = nees_interval(len(es), 6)
     out = {
@@ -182,9 +207,16 @@ def section_passive(quick: bool):
         "nees_pos_interval_95": [lo3, hi3],
         "nees6_smoothed": nees(ex, Px, 6),
         "nees6_interval_95": [lo6, hi6],
+        "nees_pos_interval_95_correlated": [lo3c, hi3c],
+        "nees6_interval_95_correlated": [lo6c, hi6c],
+        "nees_effective_rows_pos_6d": [neff3, neff6],
+        "nees_pos_per_track": per_track,
         "nees_pos_filter": nees(ef, Pf, 3),
         "nees_pos_rts": nees(er, Pr, 3),
         "adaptive_q": {"q_scale_per_track": {str(k): v for k, v in scales.items()},
+                       "q_vertical_scale_per_track": {str(k): v for k, v in vscales.items()},
+                       "nees_pos_interval_95_correlated": [alo3, ahi3], "nees6_interval_95_correlated": [alo6, ahi6],
+                       "nees_pos_per_track": per_track_a,
                        "rmse_smoothed_m": rmse(es), "ratio_over_filter": rmse(es) / rmse(ef),
                        "ratio_over_rts": rmse(es) / rmse(er), "pcrlb_smoothing_rmse_m": pcrlb_s,
                        "ratio_over_pcrlb": rmse(es) / pcrlb_s, "nees_pos": nees(es, Ps, 3),
