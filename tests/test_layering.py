@@ -64,3 +64,27 @@ def test_tracking_and_cli_track_never_import_torch():
         "assert 'torch' not in sys.modules, 'torch was imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_simulator_and_tracker_run_with_the_core_dependencies_alone():
+    """An integrator installs `droneshield-ai` without extras: no torch, PyG, open3d, matplotlib, stonesoup, pandas."""
+    code = r"""
+import sys, importlib.abc
+BLOCKED = {"torch", "torch_geometric", "open3d", "matplotlib", "stonesoup", "pandas"}
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"{name} is an extra and is blocked in this test")
+sys.meta_path.insert(0, Block())
+from droneshield.sim.scenario import load_scenario, simulate
+from droneshield.tracking import track_file
+from droneshield.core import formats
+import io
+sim = simulate(load_scenario("passive-only").with_duration(15.0), seed=5)
+snaps = track_file(sim.site, sim.detections)
+buf = io.StringIO(); formats.write_tracks(buf, snaps)
+assert any(s.status == "confirmed" for s in snaps), "no confirmed track"
+print(len(snaps))
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
