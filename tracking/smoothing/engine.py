@@ -470,25 +470,3 @@ class LeastSquaresProblem:
         for i, v in enumerate(variables):
             out[i] = m.marginalCovariance(v)
         return out
-
-    def pair_marginals(self, x: np.ndarray, first, second) -> np.ndarray:
-        """Joint marginal covariances (n, da + db, da + db) of variable pairs ``(first[i], second[i])`` at ``x``.
-
-        From the same QR Bayes tree of the robust-reweighted linearisation as
-        :meth:`marginals` (``GaussianBayesTree.jointMarginalCovariance``);
-        order ``[first, second]``. Raises ValueError when the system is indeterminate.
-        """
-        gfg = self.linearise(x)
-        try:
-            m = gfg.eliminateMultifrontal(function=gtsam.EliminateQR)
-        except RuntimeError as exc:
-            raise ValueError(f"indeterminate system: some variables are unobservable ({str(exc).strip().splitlines()[0]})")
-        first = [int(v) for v in np.atleast_1d(first)]
-        second = [int(v) for v in np.atleast_1d(second)]
-        if not first:
-            return np.zeros((0, 0, 0))
-        d = self._dims[first[0]] + self._dims[second[0]]
-        out = np.empty((len(first), d, d))
-        for i, (a, b) in enumerate(zip(first, second)):
-            out[i] = m.jointMarginalCovariance([a, b]).fullMatrix()
-        return out
