@@ -278,3 +278,75 @@ def test_update_path_keeps_covariances_positive_definite_and_states_finite(rows)
         assert np.all(np.isfinite(s.state)) and np.all(np.isfinite(P))
         np.testing.assert_allclose(P, P.T, atol=1e-9 * max(1.0, np.abs(P).max()))
         assert np.linalg.eigvalsh(P).min() > 0
+
+
+def _radar_rf_site(radar_pd=1.0, radar_clutter=0.0):
+    from _tracking_helpers import rf
+
+    return Site(sensors=(radar("r1", (0.0, 0.0, 0.0), pd=radar_pd, clutter=radar_clutter), rf("rf1", (-600.0, 0.0, 2.0), pd=1.0)))
+
+
+def test_radar_false_alarm_on_a_drones_bearing_is_not_confirmed_by_that_bearing_alone():
+    # A drone the radar does not see (no radar return) but rf1 does: every rf1 bearing
+    # lies on the ray through it. One radar false alarm on that ray 300 m short of the
+    # drone starts a track that the bearings keep "hitting"; bearings of one sensor fit
+    # any point of the ray, so they must not confirm it (no second radar report).
+    site = _radar_rf_site()
+    drone = ((400.0, 300.0, 80.0), (0.0, 0.0, 0.0))
+    sensors = site.sensors_by_id()
+    rng = np.random.default_rng(3)
+    bearings = simulate(Site(sensors=(sensors["rf1"],)), [drone], 8.0, period_s=0.5, offsets=[0.05], seed=3)
+    from _tracking_helpers import observe
+
+    ray = np.array(drone[0]) - sensors["rf1"].position_array
+    ghost = sensors["rf1"].position_array + ray * (1.0 - 300.0 / np.linalg.norm(ray))
+    # The radar scans every second (so it has opportunities) but reports only this once.
+    fa = Detection(t=0.0, sensor="r1", id="fa", **observe(sensors["r1"], ghost, np.zeros(3), 0.0, rng, noise=False))
+    radar_scans = [Detection(t=float(t), sensor="r1", id=f"c{t}", az_deg=150.0 + 25.0 * t, el_deg=5.0, range_m=2500.0) for t in range(1, 8)]
+    stream = sorted([fa, *bearings, *radar_scans], key=lambda d: d.t)
+    confirmed = [s for s in track_file(site, stream) if s.status == "confirmed"]
+    assert confirmed == []
+    # The rule is what stops it: without it the bearings confirm the false alarm.
+    unchecked = [s for s in track_file(site, stream, confirm={"require_localised": False}) if s.status == "confirmed"]
+    assert unchecked and min(np.linalg.norm(np.array(s.position) - ghost) for s in unchecked) < 100.0
+
+
+def test_tentative_duplicate_whose_detections_go_to_a_confirmed_track_is_dropped():
+    # A split radar report 40 m off a confirmed track (outside its gate) starts a
+    # tentative track; afterwards every detection there is the confirmed track's. The
+    # duplicate must count those scans as misses (P_D says a second target would have
+    # produced a second report) and be dropped when it can no longer reach M of N, even
+    # with the coasting time limit out of the way.
+    site = Site(sensors=(radar(pd=1.0),))
+    dets = simulate(site, [((500.0, 300.0, 100.0), (0.0, 0.0, 0.0))], 14.0, offsets=[0.0], seed=4)
+    split = dets[5]
+    dup = Detection(t=split.t, sensor="r1", id="split", az_deg=split.az_deg, el_deg=split.el_deg, range_m=split.range_m + 40.0)
+    tracker = Tracker(site, delete={"tentative_max_coast_s": 1e6})
+    counts = []
+    for batch in by_time(sorted([*dets, dup], key=lambda d: (d.t, str(d.id)))):
+        tracker.process(batch)
+        counts.append((batch[0].t, tracker.n_tracks))
+    assert dict(counts)[split.t] == 2
+    # n = 5 opportunities: the birth plus four misses, then it is gone.
+    assert dict(counts)[split.t + 4.0] == 1
+    assert len(tracker.tracks("confirmed")) == 1
+
+
+def test_track_seen_by_radar_and_one_bearing_sensor_is_deleted_when_the_radar_loses_it():
+    # Bearings of one passive sensor do not locate a track (any point of the ray fits),
+    # so once the radar has missed it max_misses times the track is lost, although rf1
+    # keeps reporting bearings along the ray.
+    site = _radar_rf_site()
+    drone = ((400.0, 300.0, 80.0), (3.0, 0.0, 0.0))
+    other = ((-900.0, -700.0, 60.0), (0.0, 2.0, 0.0))  # keeps the radar scanning
+    s = site.sensors_by_id()
+    radar_dets = simulate(Site(sensors=(s["r1"],)), [drone], 10.0, offsets=[0.0], seed=5)
+    radar_other = simulate(Site(sensors=(s["r1"],)), [other], 30.0, offsets=[0.0], seed=6)
+    bearings = simulate(Site(sensors=(s["rf1"],)), [drone], 30.0, period_s=0.5, offsets=[0.25], seed=7)
+    stream = sorted(radar_dets + radar_other + bearings, key=lambda d: (d.t, d.sensor))
+    tracker = Tracker(site, delete={"max_misses": 4, "max_coast_s": 100.0, "llr_drop": 1e9, "max_position_sigma_m": 1e6})
+    deleted_at = []
+    for batch in by_time(stream):
+        deleted_at += [batch[0].t for snap in tracker.process(batch) if snap.status == "deleted"]
+    # Last radar hit at t = 9; radar misses at 10, 11, 12, 13 -> deleted at the 4th.
+    assert deleted_at == [13.0]

@@ -791,13 +791,14 @@ class Tracker:
         or a range hypothesis on the same ray. A track may confirm only when the
         hits it earned locate it: two reports of a range-measuring sensor (radar,
         ADS-B; the birth report counts), or bearings of ``init.min_sensors``
-        distinct passive sensors (fewer when the site has fewer), whose rays
-        must intersect at the track for all of them to have gated it.
+        distinct passive sensors (fewer when the site has fewer, but at least
+        two: one sensor's bearings never fix a range), whose rays must
+        intersect at the track for all of them to have gated it.
         """
         if not self.config.confirm["require_localised"]:
             return np.ones(len(c["id"]), bool)
         passive = np.bitwise_count(c["smask"] & np.uint64(self._passive_bits)).astype(np.int64)
-        need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 1)
+        need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 2)
         return (c["n_loc"] >= 2) | (passive >= need)
 
     def _duplicates(self, gone: np.ndarray) -> np.ndarray:
@@ -899,15 +900,34 @@ class Tracker:
         self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
 
     def _lost_count(self, c) -> np.ndarray:
-        """Consecutive misses: the fewest among the sensors that have detected the track.
+        """Consecutive misses of the sensors that still *locate* the track.
 
-        A track is lost when every sensor that has seen it has lost it; tracks kept
-        alive only by imprecise sensors grow vague and go by ``max_position_sigma_m``."""
+        A range-measuring sensor (radar, ADS-B) locates a track alone; passive
+        bearings locate it only in pairs (one bearing leaves the range free, so
+        bearings of one sensor fit any point on the ray -- in a dense scene the
+        bearings of other targets on that ray keep such a track "hit" forever).
+        The count is the fewest consecutive misses of any range sensor that has
+        seen the track, or else the second fewest among the passive sensors
+        that have seen it: a track is lost when no range sensor and fewer than
+        two passive sensors still detect it. A track no range sensor has seen
+        and only one passive sensor has (range-parameterised) keeps that
+        sensor's count; tracks
+        kept alive only by imprecise sensors grow vague and go by
+        ``max_position_sigma_m``."""
         if not self._n_sensors or not len(c["smask"]):
             return np.zeros(len(c["smask"]), np.int64)
         seen = ((c["smask"][:, None] >> np.arange(self._n_sensors, dtype=np.uint64)[None]) & np.uint64(1)) != 0
         big = np.iinfo(np.int64).max
-        m = np.where(seen, c["smiss"], big).min(axis=1)
+        miss = np.where(seen, c["smiss"], big)
+        passive = np.zeros(self._n_sensors, bool)
+        passive[[i for i in range(self._n_sensors) if (self._passive_bits >> i) & 1]] = True
+        active_min = np.where(passive[None], big, miss).min(axis=1)
+        pm = np.sort(np.where(passive[None], miss, big), axis=1)
+        n_seen_passive = (seen & passive[None]).sum(axis=1)
+        second = pm[:, 1] if pm.shape[1] >= 2 else np.full(len(pm), big)
+        # One passive sensor counts only for a track no range sensor has seen.
+        passive_lost = np.where(n_seen_passive >= 2, second, np.where(active_min == big, pm[:, 0], big))
+        m = np.minimum(active_min, passive_lost)
         return np.where(m == big, 0, m).astype(np.int64)
 
     def _sensor_bits(self, dets) -> int:
