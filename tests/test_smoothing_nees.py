@@ -55,3 +55,84 @@ def test_matched_model_time_averaged_nees_is_inside_the_correlated_interval_over
     # the pooled mean over all runs: inside the pooled correlated interval
     lo, hi, _ = nees_interval_correlated(series, 3)
     assert lo <= np.mean(np.concatenate(series)) <= hi
+
+
+def test_disturbance_shares_equal_the_dense_posterior_of_the_process_noise():
+    # small linear Gaussian chain: the RTS-based posterior variance of w_k = x_{k+1} - F x_k equals the one
+    # from the dense inverse of the full information matrix
+    from droneshield.tracking.smoothing.batch import _disturbance_shares
+
+    rng = np.random.default_rng(3)
+    K = 7
+    dt = np.array([0.01, 0.3, 0.05, 1.0, 0.2, 0.5])
+    cv = ConstantVelocity(2.0, q_vertical_mps2=0.5)
+    F, Qbar = cv.transition(dt), cv.process_noise(dt)
+    lam = np.stack([rng.uniform(0.2, 5.0, K - 1), rng.uniform(0.2, 5.0, K - 1)], axis=1)
+    lam_comp = lam[:, [0, 0, 1, 0, 0, 1]]
+    s6 = np.sqrt(lam_comp)
+    Q = Qbar * s6[:, :, None] * s6[:, None, :]
+    H = rng.normal(size=(K, 2, 6))
+    Y = np.einsum("kri,krj->kij", H, H)
+    P0 = np.diag([100.0, 100.0, 100.0, 10.0, 10.0, 10.0])
+    Wbar = np.linalg.inv(np.linalg.cholesky(Qbar))
+    got = _disturbance_shares(Y, F, Q, P0, Wbar, lam_comp)
+    Lam = np.zeros((6 * K, 6 * K))
+    Lam[:6, :6] += np.linalg.inv(P0)
+    for k in range(K):
+        Lam[6 * k:6 * k + 6, 6 * k:6 * k + 6] += Y[k]
+    for k in range(K - 1):
+        A = np.zeros((6, 6 * K))
+        A[:, 6 * k:6 * k + 6] = -F[k]
+        A[:, 6 * k + 6:6 * k + 12] = np.eye(6)
+        Lam += A.T @ np.linalg.solve(Q[k], A)
+    S = np.linalg.inv(Lam)
+    for k in range(K - 1):
+        A = np.hstack([-F[k], np.eye(6)])
+        Vw = A @ S[6 * k:6 * k + 12, 6 * k:6 * k + 12] @ A.T
+        want = 1.0 - np.diag(Wbar[k] @ Vw @ Wbar[k].T) / lam_comp[k]
+        assert np.allclose(got[k], want, atol=1e-6)
+
+
+def test_segment_scales_stay_near_one_and_nees_stays_consistent_on_a_matched_model():
+    series, scales = [], []
+    site = passive_site()
+    for seed in range(8):
+        dets, X, rows = recording(site, duration_s=30.0, seed=700 + seed, q_mps2=Q)
+        rep = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=5.0)
+        assert not rep.issues
+        e = np.array([r.state for r in rep.tracks])[:, :3] - X[:, :3]
+        P = np.array([r.covariance_array for r in rep.tracks])[:, :3, :3]
+        series.append(np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e))
+        scales += [r.extra["q_segment_scales"] for r in rep.tracks]
+    lo, hi, _ = nees_interval_correlated(series, 3)
+    assert lo <= np.mean(np.concatenate(series)) <= hi
+    # a 5 s segment of 20 bearings pins its scale only loosely: the median over all rows must still be ~1
+    med = np.median(np.array(scales), axis=0)
+    assert np.all((med > 0.5) & (med < 2.0))
+
+
+def test_segment_scales_rise_where_the_target_manoeuvres():
+    # truth: q = 1 for 20 s, then q = 36 for 20 s; the smoother is told q = 1 everywhere
+    from _smoothing_helpers import cv_truth, ekf_rows, observe
+
+    site = passive_site(rf_el=True)
+    rng = np.random.default_rng(21)
+    t = np.arange(0.0, 40.0, 0.25)
+    quiet = cv_truth(t[t < 20.0], np.array([300.0, 250.0, 80.0, 6.0, 3.0, 0.0]), 1.0, rng)
+    busy = cv_truth(np.concatenate([[t[t < 20.0][-1]], t[t >= 20.0]]), quiet[-1], 36.0, rng)[1:]
+    X = np.vstack([quiet, busy])
+    sens = [site.sensors_by_id()[s] for s in site.sensor_ids]
+    dets = [observe(sens[k % len(sens)], X[k], tk, k, rng) for k, tk in enumerate(t)]
+    rows = ekf_rows(site, dets, X[0], 1.0)
+    rep = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=5.0)
+    h = np.array([r.extra["q_segment_scales"][0] for r in rep.tracks])
+    late, early = np.median(h[t >= 25.0]), np.median(h[t < 20.0])
+    assert late > 4.0 * early
+    fixed = smooth_tracks(site, dets, rows, motion=CV)
+
+    def nees_late(r):
+        e = np.array([s.state for s in r.tracks])[t >= 20.0, :3] - X[t >= 20.0, :3]
+        P = np.array([s.covariance_array for s in r.tracks])[t >= 20.0, :3, :3]
+        return float(np.mean(np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e)))
+
+    assert nees_late(rep) < nees_late(fixed)

@@ -48,8 +48,10 @@ __all__ = [
     "SmoothedTrack",
     "SmoothingIssue",
     "SmoothingReport",
+    "StepScaledMotion",
     "TrackGraph",
     "add_track_graph",
+    "segment_q_em",
     "smooth_track",
     "smooth_tracks",
 ]
@@ -155,8 +157,13 @@ def add_track_graph(
     prior_inflation: float = 100.0,
     bias_vars: Mapping[str, int] | None = None,
     offset_vars: Mapping[str, int] | None = None,
+    q_step_scales: np.ndarray | None = None,
 ) -> TrackGraph | None:
     """Add one track's states and factors to ``problem``; None (with issues) when nothing can be smoothed.
+
+    ``q_step_scales``: (K - 1, 2) horizontal / vertical process-noise scale of
+    every motion step between the K state times (see :class:`StepScaledMotion`);
+    K is known from a first build of the same track.
 
     ``snaps``: the track's rows sorted by time (ENU m, m/s, s). ``bias_vars``
     / ``offset_vars``: sensor id -> shared azimuth-bias (1-D, rad) or position
@@ -202,7 +209,8 @@ def add_track_graph(
     P0 = _spd(snaps[0].covariance_array * prior_inflation)
     problem.add_prior(vars_[var_of([snaps[0].t])], snaps[0].state[None], P0[None])
     if len(t_s) > 1:
-        Aa, Ab = motion_rows(motion, np.diff(t_s))
+        mo = motion if q_step_scales is None else StepScaledMotion(motion, np.asarray(q_step_scales, float))
+        Aa, Ab = motion_rows(mo, np.diff(t_s))
         problem.add_linear(vars_[:-1], Aa, np.zeros((len(t_s) - 1, 6)), vars_[1:], Ab)
 
     by_sensor: dict[str, list[Detection]] = defaultdict(list)
@@ -295,6 +303,165 @@ class ScaledMotion:
         return Q * s[:, None] * s[None, :]
 
 
+@dataclass(frozen=True)
+class StepScaledMotion:
+    """A motion model whose process noise of step ``k`` is scaled per axis group: ``Q_k' = S_k Q_k S_k``.
+
+    ``scales`` (n, 2): horizontal and vertical scale of each of the n steps,
+    in the order of the ``dt_s`` array later passed to :meth:`process_noise`
+    (``S_k = diag(sqrt(h), sqrt(h), sqrt(v), sqrt(h), sqrt(h), sqrt(v))``, ENU).
+    """
+
+    motion: Any
+    scales: np.ndarray
+
+    @property
+    def state_dim(self) -> int:
+        return self.motion.state_dim
+
+    def transition(self, dt_s):
+        return self.motion.transition(dt_s)
+
+    def process_noise(self, dt_s):
+        Q = np.asarray(self.motion.process_noise(dt_s), dtype=float)
+        sc = np.sqrt(np.asarray(self.scales, dtype=float))
+        if sc.shape[0] != Q.shape[0]:
+            raise ValueError(f"{sc.shape[0]} step scales for {Q.shape[0]} steps")
+        s = sc[:, [0, 0, 1, 0, 0, 1]]
+        return Q * s[:, :, None] * s[:, None, :]
+
+
+#: whitened motion-residual components of each axis group (W = chol(Q)^-1 keeps the axes apart for CV)
+_H_COMPONENTS, _V_COMPONENTS = [0, 1, 3, 4], [2, 5]
+
+
+def _disturbance_shares(Y, F, Q, P0, Wbar, lam_comp):
+    r"""Share of each base-whitened process-noise component that the data determine, per step.
+
+    The linearised system at the solution (measurement information ``Y``
+    (K, 6, 6) per state, motion ``F``, ``Q`` (K-1, 6, 6) of the current
+    scales, prior covariance ``P0`` on the first state) is run through a
+    covariance-form RTS pass; the posterior variance of the disturbance
+    :math:`w_k = x_{k+1} - F_k x_k` is then (the RTS argument: given
+    :math:`x_{k+1}` and the past, :math:`w_k` is independent of the future)
+
+    .. math::
+        \operatorname{Var}(w_k \mid z) = Q_k - Q_k M_k (P_{k+1|k} - P_{k+1|N}) M_k Q_k,
+        \qquad M_k = P_{k+1|k}^{-1},
+
+    computed without subtracting two nearly equal joint covariances (which
+    10 ms steps would make meaningless). Returned: :math:`g_{k,c} = 1 -
+    \operatorname{Var}(\bar r_{k,c} \mid z) / \lambda_{k,c}` with
+    :math:`\bar r = \bar W w` the base-whitened disturbance (K-1, 6).
+    """
+    K = Y.shape[0]
+    Pf = np.empty((K, 6, 6))
+    Pp = np.empty((K, 6, 6))
+    P = np.linalg.inv(np.linalg.inv(P0) + Y[0])
+    Pf[0] = Pp[0] = P
+    for k in range(K - 1):
+        pp = F[k] @ Pf[k] @ F[k].T + Q[k]
+        pp = 0.5 * (pp + pp.T)
+        Pp[k + 1] = pp
+        info = np.linalg.inv(pp) + Y[k + 1]
+        pf = np.linalg.inv(0.5 * (info + info.T))
+        Pf[k + 1] = 0.5 * (pf + pf.T)
+    PN = Pf.copy()
+    M = np.linalg.inv(Pp[1:])  # (K-1, 6, 6)
+    for k in range(K - 2, -1, -1):
+        G = Pf[k] @ F[k].T @ M[k]
+        PN[k] = Pf[k] + G @ (PN[k + 1] - Pp[k + 1]) @ G.T
+    B = Wbar @ Q @ M  # (K-1, 6, 6)
+    D = np.einsum("nij,njk,nlk->nil", B, Pp[1:] - PN[1:], B)
+    return np.einsum("nii->ni", D) / lam_comp
+
+
+def segment_q_em(
+    site: Site,
+    snaps: Sequence[TrackState],
+    det_by_id: Mapping[Any, Detection],
+    motion,
+    kernel: str,
+    prior_inflation: float,
+    segment_s: float,
+    max_iterations: int,
+    time_limit_s: float,
+    em_iterations: int = 12,
+    tol: float = 0.05,
+    prior_weight: float = 2.0,
+    min_dt_s: float = 1e-3,
+):
+    r"""Per-segment process-noise scales of maximum marginal likelihood (type-II ML, fixed-point iteration).
+
+    The track is cut into segments of ``segment_s`` seconds; in segment
+    :math:`s` every step's process noise is :math:`\lambda_{h,s}` (east,
+    north) and :math:`\lambda_{v,s}` (up) times the motion model's. With the
+    base whitening :math:`\bar W_k` (``chol(Q_k)^-1``, which keeps the axes
+    apart for CV), the residual :math:`\bar r_k = \bar W_k (x_{k+1} - F x_k)`
+    at the solution and :math:`g_{k,c}` the share of component ``c`` the data
+    determine (:func:`_disturbance_shares`), the stationarity condition of
+    the marginal likelihood gives MacKay's fixed point
+
+    .. math::
+        \lambda_{h,s} = \frac{\nu_0 + \sum_{k \in s} \sum_{c \in h} \bar r_{k,c}^2}
+                              {\nu_0 + \sum_{k \in s} \sum_{c \in h} g_{k,c}}
+
+    (likewise up): the maximum of the marginal likelihood times a weak
+    conjugate (inverse-gamma) prior worth ``prior_weight`` = :math:`\nu_0`
+    effective components centred on the configured motion model
+    (:math:`\lambda = 1`), so that a segment the data hardly see keeps the
+    configured model instead of collapsing to zero process noise (which the
+    unregularised fixed point does on a straight, poorly observed flight:
+    measured on the passive-only scenario). Steps shorter than
+    ``min_dt_s`` (simultaneous detections) are left out of the sums.
+    Returns ``(problem, graph, result, scales (K-1, 2), iterations)`` or None
+    when the track cannot be smoothed this way.
+    """
+    start = time.perf_counter()
+    problem = LeastSquaresProblem()
+    graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation)
+    if graph.n_detections < 2 or len(graph.t_s) < 3:
+        return None
+    result = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+    dt = np.diff(graph.t_s)
+    Aa, Ab = motion_rows(motion, dt)
+    Wbar = Ab
+    F = np.asarray(motion.transition(dt), dtype=float)[:, :6, :6]
+    Qbar = np.asarray(motion.process_noise(dt), dtype=float)[:, :6, :6]
+    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    seg = np.floor((graph.t_s[:-1] - graph.t_s[0]) / float(segment_s)).astype(np.int64)
+    use = (dt >= min_dt_s).astype(float)
+    n_seg = int(seg.max()) + 1
+    lam = np.ones((len(dt), 2))
+    it = 0
+    for it in range(1, em_iterations + 1):
+        if time.perf_counter() - start > time_limit_s or result.stop == "time_limit":
+            break
+        X = problem.value(result.x, graph.state_vars)
+        r = np.einsum("nij,nj->ni", Aa, X[:-1]) + np.einsum("nij,nj->ni", Ab, X[1:])
+        lam_comp = lam[:, [0, 0, 1, 0, 0, 1]]
+        s6 = np.sqrt(lam_comp)
+        Q = Qbar * s6[:, :, None] * s6[:, None, :]
+        Y = problem.state_information(result.x, graph.state_vars)
+        g = _disturbance_shares(Y, F, Q, P0, Wbar, lam_comp)
+        new = np.empty_like(lam)
+        for col, comps in ((0, _H_COMPONENTS), (1, _V_COMPONENTS)):
+            rr = use * (r[:, comps] ** 2).sum(axis=1)
+            gg = use * np.clip(g[:, comps], 0.0, 1.0).sum(axis=1)
+            sr, sg = np.bincount(seg, weights=rr, minlength=n_seg), np.bincount(seg, weights=gg, minlength=n_seg)
+            new[:, col] = ((prior_weight + sr) / (prior_weight + sg))[seg]
+        new = np.clip(new, 1e-3, 1e3)
+        change = float(np.max(np.abs(np.log(new / lam))))
+        lam = new
+        problem = LeastSquaresProblem()
+        graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation, q_step_scales=lam)
+        left = max(time_limit_s - (time.perf_counter() - start), 1e-9)
+        result = problem.solve(x0=result.x, max_iterations=max_iterations, time_limit_s=left)
+        if change < np.log1p(tol):
+            break
+    return problem, graph, result, lam, it
+
+
 def log_evidence(problem: LeastSquaresProblem, x: np.ndarray, graph: TrackGraph, motion, prior_cov) -> float:
     r"""Laplace approximation of :math:`\log p(z \mid \text{motion model})` at the optimum ``x`` (up to a constant).
 
@@ -329,6 +496,7 @@ def smooth_track(
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
     q_vertical_scales: Sequence[float] | None = None,
+    q_segment_s: float | None = None,
 ) -> SmoothedTrack:
     """Smooth one track (its rows, any order) against the detections it used; never raises on bad data.
 
@@ -341,12 +509,20 @@ def smooth_track(
     horizontal scale (``q_scales``, default 1 only) with the vertical one at 1,
     then the vertical scale, then the horizontal again. The chosen scales are
     in each row's ``extra["q_scale"]`` (and ``extra["q_vertical_scale"]``).
+
+    ``q_segment_s``: instead, let the process noise vary along the track —
+    horizontal and vertical scales per segment of this many seconds, by EM
+    (:func:`segment_q_em`); each row's ``extra["q_segment_scales"]`` is the
+    ``[horizontal, vertical]`` scale of the step that ends at it.
     """
     if kernel not in KERNELS:
         raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
     snaps = sorted(snaps, key=lambda s: s.t)
     track = snaps[0].track
     motion = default_motion() if motion is None else motion
+    if q_segment_s is not None:
+        return _smooth_track_segments(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s,
+                                      prior_inflation, float(q_segment_s))
     adaptive = bool(q_scales) or bool(q_vertical_scales)
     h_grid = [float(a) for a in (q_scales or [1.0])]
     v_grid = [float(a) for a in q_vertical_scales] if q_vertical_scales else None
@@ -434,6 +610,48 @@ def smooth_track(
                          q_vertical_scale=vscale)
 
 
+def _finish(track, problem, graph, result, time_limit_s, snaps):
+    """Marginals and rows of a solved track graph (or the filter rows with an issue)."""
+    issues = list(graph.issues)
+    if result.stop == "time_limit":
+        issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached after {result.iterations} iterations; "
+                                     "best estimate so far kept", track))
+    try:
+        P = problem.marginals(result.x, graph.state_vars)
+        ok = np.all(np.isfinite(P)) and np.all(np.linalg.eigvalsh(0.5 * (P + np.swapaxes(P, 1, 2))) > 0)
+        if not ok:
+            raise ValueError("marginal covariances are not positive definite")
+    except ValueError as exc:
+        issues.append(SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track))
+        return None, issues
+    X = problem.value(result.x, graph.state_vars)
+    var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
+    return _rows(graph, X, P, var_pos), issues
+
+
+def _smooth_track_segments(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation,
+                           segment_s):
+    track = snaps[0].track
+    try:
+        out = segment_q_em(site, snaps, det_by_id, motion, kernel, prior_inflation, segment_s, max_iterations,
+                           time_limit_s)
+    except ValueError as exc:
+        graph = add_track_graph(LeastSquaresProblem(), site, snaps, det_by_id, motion, kernel, prior_inflation)
+        issues = list(graph.issues) + [SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track)]
+        return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(issues))
+    if out is None:
+        # too little to adapt: the plain smoother (which reports why, or smooths a two-state track)
+        return smooth_track(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation)
+    problem, graph, result, lam, _its = out
+    rows, issues = _finish(track, problem, graph, result, time_limit_s, snaps)
+    if rows is None:
+        return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
+    step = np.clip(np.searchsorted(graph.t_s, [r.t for r in rows], side="right") - 2, 0, len(lam) - 1)
+    rows = [replace(r, extra={**r.extra, "q_segment_scales": [float(lam[k, 0]), float(lam[k, 1])]})
+            for r, k in zip(rows, step)]
+    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues))
+
+
 def smooth_tracks(
     site: Site,
     detections: Iterable[Detection],
@@ -446,6 +664,7 @@ def smooth_tracks(
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
     q_vertical_scales: Sequence[float] | None = None,
+    q_segment_s: float | None = None,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
@@ -469,7 +688,7 @@ def smooth_tracks(
             continue
         order = sorted(idx, key=lambda i: rows[i].t)
         res = smooth_track(site, [rows[i] for i in order], det_by_id, motion, kernel, max_iterations,
-                           time_limit_s, prior_inflation, q_scales, q_vertical_scales)
+                           time_limit_s, prior_inflation, q_scales, q_vertical_scales, q_segment_s)
         results[track] = res
         issues.extend(res.issues)
         for i, s in zip(order, res.states):

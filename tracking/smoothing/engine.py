@@ -470,3 +470,25 @@ class LeastSquaresProblem:
         for i, v in enumerate(variables):
             out[i] = m.marginalCovariance(v)
         return out
+
+    def state_information(self, x: np.ndarray, variables) -> np.ndarray:
+        """Measurement information ``sum J^T W J`` (len(variables), d, d) on each of ``variables`` at ``x``.
+
+        Whitened, robust-reweighted Jacobians of every measurement group on a
+        state variable (the same rows :meth:`linearise` builds); groups with a
+        bias or offset variable, or on static points, are not included.
+        """
+        variables = np.atleast_1d(np.asarray(variables, dtype=np.int64))
+        d = self._dims[int(variables[0])] if len(variables) else 0
+        pos = {int(v): i for i, v in enumerate(variables)}
+        out = np.zeros((len(variables), d, d))
+        for g in self._groups:
+            if g.point or g.bias_var is not None or g.offset_var is not None:
+                continue
+            _r, _e, w, blocks = self._group_eval(g, x, jac=True)
+            J = blocks["x"] * np.sqrt(w)[:, None, None]
+            idx = np.array([pos.get(int(v), -1) for v in g.var])
+            ok = idx >= 0
+            np.add.at(out, idx[ok], np.einsum("nri,nrj->nij", J[ok], J[ok]))
+        return out
+
