@@ -50,6 +50,7 @@ Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than head
 
 Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # per-track process-noise scales tried (evidence picks one)
 Q_VERTICAL_SCALES = (0.25, 1.0, 4.0, 16.0, 64.0)  # per-track up-axis scales tried after the horizontal sweep
+Q_SEGMENT_S = 4.0  # s: segment length of the per-segment process-noise scales (the headline smoother)
 
 
 def _motion():
@@ -127,7 +128,7 @@ def _track(site, dets):
     return track_file(site, dets)
 
 
-def section_passive(quick: bool):
+def section_passive(quick: bool, segment_s: float = Q_SEGMENT_S):
     sim = _simulate("passive-only", 45.0 if quick else None)
     site, dets, truth = sim.site, sim.detections, sim.truth
     t0 = time.perf_counter()
@@ -141,6 +142,9 @@ def section_passive(quick: bool):
     t0 = time.perf_counter()
     fixed = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
     t_fixed = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    seg = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_segment_s=segment_s)
+    t_seg = time.perf_counter() - t0
     rts = rts_smooth_tracks(rows, motion=motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
     vscales = {trk: (r.q_vertical_scale or 1.0) for trk, r in rep.results.items()}
@@ -183,8 +187,12 @@ def section_passive(quick: bool):
     pcrlb_s = float(np.sqrt(sq_bound / max(n_bound, 1)))
     pcrlb_fixed = float(np.sqrt(sq_bound_fixed / max(n_bound, 1)))
     pcrlb_f = float(np.sqrt(sq_filter_bound / max(n_bound, 1)))
-    lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(fixed.tracks, match, 3), 3)
-    lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(fixed.tracks, match, 6), 6)
+    eg, Pg = errors(seg.tracks, match)
+    lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(seg.tracks, match, 3), 3)
+    lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(seg.tracks, match, 6), 6)
+    flo3, fhi3, _ = nees_interval_correlated(nees_series(fixed.tracks, match, 3), 3)
+    flo6, fhi6, _ = nees_interval_correlated(nees_series(fixed.tracks, match, 6), 6)
+    per_track_g = {str(trk): round(nees(*errors(seg.tracks, {trk: m}), 3), 3) for trk, m in match.items()}
     alo3, ahi3, _ = nees_interval_correlated(nees_series(rep.tracks, match, 3), 3)
     alo6, ahi6, _ = nees_interval_correlated(nees_series(rep.tracks, match, 6), 6)
     per_track = {str(trk): round(nees(*errors(fixed.tracks, {trk: m}), 3), 3) for trk, m in match.items()}
@@ -198,19 +206,26 @@ def section_passive(quick: bool):
         "rows": len(es),
         "rmse_filter_m": rmse(ef),
         "rmse_rts_m": rmse(er),
-        "rmse_smoothed_m": rmse(ex),
+        "smoother": f"per-segment q scales ({segment_s:g} s segments)",
+        "rmse_smoothed_m": rmse(eg),
         "pcrlb_smoothing_rmse_m": pcrlb_fixed,
-        "ratio_smoothed_over_filter": rmse(ex) / rmse(ef),
-        "ratio_smoothed_over_rts": rmse(ex) / rmse(er),
-        "ratio_smoothed_over_pcrlb": rmse(ex) / pcrlb_fixed,
-        "nees_pos_smoothed": nees(ex, Px, 3),
+        "ratio_smoothed_over_filter": rmse(eg) / rmse(ef),
+        "ratio_smoothed_over_rts": rmse(eg) / rmse(er),
+        "ratio_smoothed_over_pcrlb": rmse(eg) / pcrlb_fixed,
+        "nees_pos_smoothed": nees(eg, Pg, 3),
         "nees_pos_interval_95": [lo3, hi3],
-        "nees6_smoothed": nees(ex, Px, 6),
+        "nees6_smoothed": nees(eg, Pg, 6),
         "nees6_interval_95": [lo6, hi6],
         "nees_pos_interval_95_correlated": [lo3c, hi3c],
         "nees6_interval_95_correlated": [lo6c, hi6c],
         "nees_effective_rows_pos_6d": [neff3, neff6],
-        "nees_pos_per_track": per_track,
+        "nees_pos_per_track": per_track_g,
+        "segment_smooth_s": t_seg,
+        "fixed_q": {"rmse_smoothed_m": rmse(ex), "ratio_over_filter": rmse(ex) / rmse(ef),
+                    "ratio_over_rts": rmse(ex) / rmse(er), "ratio_over_pcrlb": rmse(ex) / pcrlb_fixed,
+                    "nees_pos": nees(ex, Px, 3), "nees6": nees(ex, Px, 6),
+                    "nees_pos_interval_95_correlated": [flo3, fhi3], "nees6_interval_95_correlated": [flo6, fhi6],
+                    "nees_pos_per_track": per_track, "smooth_s": t_fixed},
         "nees_pos_filter": nees(ef, Pf, 3),
         "nees_pos_rts": nees(er, Pr, 3),
         "adaptive_q": {"q_scale_per_track": {str(k): v for k, v in scales.items()},
@@ -222,10 +237,9 @@ def section_passive(quick: bool):
                        "ratio_over_pcrlb": rmse(es) / pcrlb_s, "nees_pos": nees(es, Ps, 3),
                        "nees6": nees(es, Ps, 6), "smooth_s": t_smooth},
         "pcrlb_filtering_rmse_m_rms_incl_start": pcrlb_f,
-        "smooth_s": t_fixed,
         "rts_with_the_smoother_q_rmse_m": rmse(er2),
         "track_s": t_track,
-        "issues": [str(i) for i in rep.issues][:10],
+        "issues": [str(i) for i in rep.issues + seg.issues][:10],
     }
     return out, (site, dets, rows, truth, TT, match)
 
@@ -448,12 +462,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs for CI")
     ap.add_argument("--only", nargs="*", default=None, help="sections to run")
+    ap.add_argument("--q-segment-s", type=float, default=Q_SEGMENT_S,
+                    help="segment length (s) of the per-segment process-noise scales of the headline smoother")
     a = ap.parse_args(argv)
     wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
     results = {}
     ctx = None
     if "passive" in wanted or "bias" in wanted or "outliers" in wanted:
-        res, ctx = section_passive(a.quick)
+        res, ctx = section_passive(a.quick, a.q_segment_s)
         if "passive" in wanted:
             results["passive"] = res
             print(json.dumps(res))
