@@ -78,3 +78,18 @@ def test_bad_options_are_usage_errors(tmp_path, capsys):
     rc = main(["smooth", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
                "--tracks", str(tmp_path / "tracks.jsonl"), "--out", "-", "--q-mps2", "-1"])
     assert rc == 1 and "--q-mps2 must be > 0" in capsys.readouterr().err
+
+
+def test_smooth_with_segment_process_noise_writes_each_rows_scales(tmp_path):
+    _site, _dets, X, rows = _files(tmp_path, seed=3)
+    rc = main(["smooth", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
+               "--tracks", str(tmp_path / "tracks.jsonl"), "--out", str(tmp_path / "sm.jsonl"), "--q-mps2", "1",
+               "--q-segment-s", "5", "--quiet"])
+    assert rc == 0
+    out = formats.read_tracks(tmp_path / "sm.jsonl")
+    assert not out.issues and len(out.records) == len(rows)
+    sc = np.array([r.extra["q_segment_scales"] for r in out.records])
+    assert sc.shape == (len(rows), 2) and np.all(sc > 0)
+    ef, _ = errors(rows, X)
+    es, _ = errors(out.records, X)
+    assert np.mean(np.sum(es**2, 1)) < np.mean(np.sum(ef**2, 1))

@@ -45,6 +45,9 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
                         help="vertical spectral density, m^2/s^3 (default 0.3: drones hold altitude)")
     parser.add_argument("--adapt-q", action="store_true",
                         help="per track, pick the process-noise scale (1/8 .. 8 x) of highest evidence (7 solves)")
+    parser.add_argument("--q-segment-s", type=float, default=None,
+                        help="let the process noise vary along each track: horizontal/vertical scales per segment "
+                             "of this many seconds, by regularised marginal likelihood (e.g. 4; overrides --adapt-q)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
     parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
 
@@ -93,7 +96,8 @@ def smooth_rows(site, detections, tracks, args):
 
     scales = ADAPT_Q_SCALES if getattr(args, "adapt_q", False) else None
     rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
-                        max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales)
+                        max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales,
+                        q_segment_s=getattr(args, "q_segment_s", None))
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
                **({"q_scale": {str(k): r.q_scale for k, r in rep.results.items()}} if scales else {}),
