@@ -601,16 +601,17 @@ class Tracker:
                 else:
                     self._mixture_update(pred, new_cols, at, aw, gain, hit_gain, updated)
             hit = updated
-            # A covered track with a detection in its gate that went to a neighbour has not
-            # shown absence (closely spaced targets): no miss is counted for it.
+            # A covered track whose gated detections all went to other tracks has, under
+            # its own "target here" hypothesis, been missed (probability 1 - P_D): the
+            # sensors resolve targets (one report each), so a second target there would
+            # have produced a second report. Counting the miss is what removes a duplicate
+            # of a tracked target (it never gets a report of its own) and a track that
+            # lost its target in a crowd (kept "gated" by its neighbours' reports). Only
+            # the members of a range-parameterised group, which share their sensor's
+            # bearings by design, are exempt while another track took the bearing.
             shadowed = np.zeros(N, bool)
             shadowed[pt[used_det[pdet]]] = True
-            # ... but a tentative track must earn confirmation with detections no other
-            # track explains: a scan whose only gated detections went to other tracks
-            # is, under its "new target" hypothesis, a miss (probability 1 - P_D). A
-            # duplicate of a tracked target never gets its own detection and so dies;
-            # a real new target beside a tracked one brings its own detection.
-            shadowed &= (c["status"] == CONFIRMED) | (c["group"] >= 0)
+            shadowed &= c["group"] >= 0
             # Only a sensor that has detected a track before can miss it: a sensor that
             # cannot see this target at all (no RF link, out of its field of view in
             # practice) says nothing about it.
