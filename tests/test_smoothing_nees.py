@@ -136,3 +136,29 @@ def test_segment_scales_rise_where_the_target_manoeuvres():
         return float(np.mean(np.einsum("ni,nij,nj->n", e, np.linalg.inv(P), e)))
 
     assert nees_late(rep) < nees_late(fixed)
+
+
+def test_segment_smoothing_reports_bad_input_like_the_plain_smoother():
+    from dataclasses import replace
+
+    from droneshield.core.types import Sensor, Site
+    from droneshield.tracking.smoothing import smooth_track
+
+    site = passive_site()
+    dets, _X, rows = recording(site, duration_s=10.0, seed=2)
+    rows[5] = replace(rows[5], detections=("no-such-id",))
+    single = [replace(rows[0], track=9)]
+    rep = smooth_tracks(site, dets, rows + single, motion=CV, q_segment_s=4.0)
+    msgs = [str(i) for i in rep.issues]
+    assert any("'no-such-id'" in m and "not found" in m for m in msgs)
+    assert any("track 9" in m and "1 usable detection" in m for m in msgs)
+    assert rep.results[1].smoothed and not rep.results[9].smoothed and rep.tracks[-1] == single[0]
+    # all bearings parallel: reported as degenerate or smoothed with a covariance that shows the ignorance
+    one = Site(sensors=(Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=1.0),))
+    d1, _X1, r1 = recording(one, duration_s=10.0, seed=3, x0=(0.0, 500.0, 50.0, 0.0, 8.0, 0.0), q_mps2=1e-6)
+    res = smooth_track(one, r1, {d.id: d for d in d1}, motion=ConstantVelocity(1e-6), q_segment_s=4.0)
+    if res.smoothed:
+        P = res.states[-1].covariance_array
+        assert np.sqrt(P[1, 1]) > 10.0 * np.sqrt(P[0, 0])
+    else:
+        assert any("degenerate" in str(i) for i in res.issues)
