@@ -907,12 +907,12 @@ class Tracker:
         bearings locate it only in pairs (one bearing leaves the range free, so
         bearings of one sensor fit any point on the ray -- in a dense scene the
         bearings of other targets on that ray keep such a track "hit" forever).
-        The count is the fewest consecutive misses of any range sensor that has
-        seen the track, or else the second fewest among the passive sensors
-        that have seen it: a track is lost when no range sensor and fewer than
-        two passive sensors still detect it. A track no range sensor has seen
-        and only one passive sensor has (range-parameterised) keeps that
-        sensor's count; tracks
+        The count is the fewest consecutive misses of the range sensors that
+        have seen the track (their misses are counted only while they cover
+        it); for a track no range sensor has seen, the second fewest among the
+        passive sensors that have seen it (the fewest when only one has, as for
+        range-parameterised tracks): such a track is lost when fewer than two
+        passive sensors still detect it. Tracks
         kept alive only by imprecise sensors grow vague and go by
         ``max_position_sigma_m``."""
         if not self._n_sensors or not len(c["smask"]):
@@ -926,9 +926,11 @@ class Tracker:
         pm = np.sort(np.where(passive[None], miss, big), axis=1)
         n_seen_passive = (seen & passive[None]).sum(axis=1)
         second = pm[:, 1] if pm.shape[1] >= 2 else np.full(len(pm), big)
-        # One passive sensor counts only for a track no range sensor has seen.
-        passive_lost = np.where(n_seen_passive >= 2, second, np.where(active_min == big, pm[:, 0], big))
-        m = np.minimum(active_min, passive_lost)
+        passive_lost = np.where(n_seen_passive >= 2, second, pm[:, 0])
+        # A range sensor that has seen the track decides alone: its misses while it
+        # covers the track (P_D^-style evidence, (1 - P_D)^k) outweigh bearings, which
+        # in a crowd are as likely another target's on the same ray.
+        m = np.where(active_min < big, active_min, passive_lost)
         return np.where(m == big, 0, m).astype(np.int64)
 
     def _sensor_bits(self, dets) -> int:
