@@ -350,3 +350,26 @@ def test_track_seen_by_radar_and_one_bearing_sensor_is_deleted_when_the_radar_lo
         deleted_at += [batch[0].t for snap in tracker.process(batch) if snap.status == "deleted"]
     # Last radar hit at t = 9; radar misses at 10, 11, 12, 13 -> deleted at the 4th.
     assert deleted_at == [13.0]
+
+
+def test_bearings_crossing_in_radar_coverage_confirm_only_with_a_radar_report_there():
+    # Five passive sensors triangulate a point inside a radar's coverage. If the radar,
+    # scanning every second with P_D = 0.999, never reports anything there, the
+    # intersection is a ghost ((1 - P_D)^k for a real drone) and must not confirm; when
+    # the radar does report the drone, the track confirms.
+    passive = passive_site()
+    r1 = radar("r1", (700.0, 500.0, 0.0))
+    site = Site(sensors=(*passive.sensors, r1))
+    drone = ((600.0, 400.0, 80.0), (8.0, 2.0, 0.0))
+    bearings = simulate(passive, [drone], 12.0, seed=12)
+    filler = [Detection(t=float(t) + 0.5, sensor="r1", id=f"f{t}", az_deg=(40.0 + 37.0 * t) % 360.0, el_deg=3.0, range_m=2800.0)
+              for t in range(12)]
+    echoes = simulate(Site(sensors=(r1,)), [drone], 12.0, offsets=[0.5], seed=13)
+
+    def confirmed_near_drone(dets):
+        snaps = track_file(site, sorted(dets, key=lambda d: (d.t, d.sensor)))
+        return [s for s in snaps if s.status == "confirmed"
+                and np.linalg.norm(np.array(s.position) - (np.array(drone[0]) + np.array(drone[1]) * s.t)) < 50.0]
+
+    assert confirmed_near_drone(bearings + filler) == []
+    assert confirmed_near_drone(bearings + filler + echoes)

@@ -203,6 +203,9 @@ class Tracker:
         passive = [i for i, s in enumerate(site.sensors) if s.type not in _LOCALISING]
         self._passive_bits = sum(1 << i for i in passive)
         self._n_passive = len(passive)
+        self._radar_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type == "radar")
+        self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
+        self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
         if self._n_sensors > 64:
             raise ValueError(f"the tracker supports at most 64 sensors per site, got {self._n_sensors}")
         self.motion = resolve("motion", cfg.motion)
@@ -257,7 +260,7 @@ class Tracker:
             llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
-            n_loc=np.zeros(0, np.int64),
+            n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64),
         )
         return cols
 
@@ -469,10 +472,12 @@ class Tracker:
     def _state(self):
         init = self.initiator
         init_state = init.snapshot() if hasattr(init, "snapshot") else copy.deepcopy(init)
-        return ({k: v.copy() for k, v in self._cols.items()}, self._next_id, init_state, self._now, self._last_key)
+        return ({k: v.copy() for k, v in self._cols.items()}, self._next_id, init_state, self._now, self._last_key,
+                self._last_scan_t.copy())
 
     def _restore(self, st):
-        cols, self._next_id, init_state, self._now, self._last_key = st
+        cols, self._next_id, init_state, self._now, self._last_key, last_scan = st
+        self._last_scan_t = last_scan.copy()
         self._cols = {k: v.copy() for k, v in cols.items()}
         if hasattr(self.initiator, "restore"):
             self.initiator.restore(init_state)
@@ -544,6 +549,7 @@ class Tracker:
         self._scan_t = t
         self._used_ids: dict[int, list] = {}
         sensor = self._sensors[scan.sensor]
+        self._last_scan_t[self._sensor_index[sensor.id]] = max(self._last_scan_t[self._sensor_index[sensor.id]], t)
         emit = scan.new and self._emit is not None
         self._delete_stale(t, emit)
         c = self._cols
@@ -619,6 +625,10 @@ class Tracker:
             bit = np.uint64(1 << si)
             seen = (c["smask"] & bit) != 0
             opp = ((covered & ~shadowed) & seen) | hit
+            if sensor.type == "radar":
+                # Every physical object reflects: a radar scan that covered a track is
+                # remembered whether or not the radar has detected it (see _localised).
+                c["rmask"][covered & ~shadowed] |= bit
             # Scores and histories of every track this scan could have detected.
             idx = np.flatnonzero(opp)
             c["hist"][idx], c["n_opp"][idx], _ = record_opportunity(
@@ -794,13 +804,29 @@ class Tracker:
         ADS-B; the birth report counts), or bearings of ``init.min_sensors``
         distinct passive sensors (fewer when the site has fewer, but at least
         two: one sensor's bearings never fix a range), whose rays must
-        intersect at the track for all of them to have gated it.
+        intersect at the track for all of them to have gated it. And a track
+        that a radar's scans covered confirms only once that radar detected it.
         """
         if not self.config.confirm["require_localised"]:
             return np.ones(len(c["id"]), bool)
         passive = np.bitwise_count(c["smask"] & np.uint64(self._passive_bits)).astype(np.int64)
         need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 2)
-        return (c["n_loc"] >= 2) | (passive >= need)
+        located = (c["n_loc"] >= 2) | (passive >= need)
+        # Where a radar has scanned the track, it must have detected it: every drone
+        # reflects, so bearings intersecting in radar coverage with no radar report
+        # there (P = (1 - P_D)^k for a real target) are a ghost intersection.
+        radar_bits = np.uint64(self._radar_bits)
+        unseen_by_radar = ((c["rmask"] & radar_bits) != 0) & ((c["smask"] & radar_bits) == 0)
+        if len(self._radar_idx) and len(c["id"]):
+            # A live radar (reported within init.silent_after_s) whose coverage holds the
+            # track will scan it: confirmation waits for its report.
+            x6, _ = self._est.mean_cov({k: c[k] for k in self._est.columns()})
+            ri = self._radar_idx
+            alive = self._last_scan_t[ri] >= self._scan_t - float(self.config.init["silent_after_s"])
+            d = np.linalg.norm(x6[:, None, :3] - self._sensor_pos[ri][None], axis=2)
+            in_radar = np.any((d <= self._sensor_range[ri][None]) & alive[None], axis=1)
+            unseen_by_radar |= in_radar & ((c["smask"] & radar_bits) == 0)
+        return located & ~unseen_by_radar
 
     def _duplicates(self, gone: np.ndarray) -> np.ndarray:
         """Tracks that duplicate a better one (same target): the younger, or the tentative, of a pair.
@@ -895,6 +921,7 @@ class Tracker:
             smask=np.array([self._sensor_bits(b.detections) for b in born], np.uint64),
             smiss=np.zeros((k, self._n_sensors), np.int64),
             n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
+            rmask=np.zeros(k, np.uint64),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
