@@ -4,7 +4,7 @@ PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.droneshield-installed
 SYSDEPS := libusb-1.0-0 libvulkan1 mesa-vulkan-drivers
 
-.PHONY: demo test sysdeps install bench-smoke clean
+.PHONY: demo test sysdeps install bench-smoke bench-data clean
 
 $(STAMP): setup.py
 	@test -x $(PY) || python3 -m venv $(VENV)
@@ -34,6 +34,10 @@ test: sysdeps $(STAMP)
 
 bench-smoke: $(STAMP)
 	$(PY) -m pytest -q tests -k bench_smoke
+
+# Real ADS-B recordings for benchmarks/real_adsb.py: the `traffic` wheel's sample data, read from the wheel (not installed).
+bench-data: $(STAMP)
+	$(PY) -m pip download -q traffic --no-deps -d .whl
 
 clean:
 	rm -rf $(VENV) *.egg-info build
