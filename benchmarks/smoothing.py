@@ -53,9 +53,23 @@ Q_VERTICAL_SCALES = (0.25, 1.0, 4.0, 16.0, 64.0)  # per-track up-axis scales tri
 Q_SEGMENT_S = 4.0  # s: segment length of the per-segment process-noise scales (the headline smoother)
 
 
+KERNEL = "huber"
+# the headline smoother: every section uses it (set from --q-segment-s in main; None = one fixed model)
+SMOOTHER = {"q_segment_s": Q_SEGMENT_S}
+
+
 def _motion():
     return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
-KERNEL = "huber"
+
+
+def _smooth(site, dets, rows, kernel=KERNEL):
+    """The headline smoother (``SMOOTHER``) on a recording."""
+    return smooth_tracks(site, dets, rows, motion=_motion(), kernel=kernel, **SMOOTHER)
+
+
+def _smoother_name():
+    seg = SMOOTHER["q_segment_s"]
+    return "fixed q (one CV model)" if seg is None else f"per-segment q scales ({seg:g} s segments)"
 
 
 def _match(rows, TT: TruthTable):
@@ -128,7 +142,15 @@ def _track(site, dets):
     return track_file(site, dets)
 
 
-def section_passive(quick: bool, segment_s: float = Q_SEGMENT_S):
+def _context(quick: bool):
+    """(site, detections, tracker rows, truth, truth table, match) of the passive-only scenario."""
+    sim = _simulate("passive-only", 45.0 if quick else None)
+    rows = _track(sim.site, sim.detections)
+    TT = TruthTable.from_states(sim.truth)
+    return sim.site, sim.detections, rows, sim.truth, TT, _match(rows, TT)
+
+
+def section_passive(quick: bool):
     sim = _simulate("passive-only", 45.0 if quick else None)
     site, dets, truth = sim.site, sim.detections, sim.truth
     t0 = time.perf_counter()
@@ -137,13 +159,13 @@ def section_passive(quick: bool, segment_s: float = Q_SEGMENT_S):
     motion = _motion()
     t0 = time.perf_counter()
     rep = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_scales=Q_SCALES,
-                        q_vertical_scales=Q_VERTICAL_SCALES)
+                        q_vertical_scales=Q_VERTICAL_SCALES, q_segment_s=None)
     t_smooth = time.perf_counter() - t0
     t0 = time.perf_counter()
-    fixed = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL)
+    fixed = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_segment_s=None)
     t_fixed = time.perf_counter() - t0
     t0 = time.perf_counter()
-    seg = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, q_segment_s=segment_s)
+    seg = _smooth(site, dets, rows)  # the headline smoother
     t_seg = time.perf_counter() - t0
     rts = rts_smooth_tracks(rows, motion=motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
@@ -206,7 +228,7 @@ def section_passive(quick: bool, segment_s: float = Q_SEGMENT_S):
         "rows": len(es),
         "rmse_filter_m": rmse(ef),
         "rmse_rts_m": rmse(er),
-        "smoother": f"per-segment q scales ({segment_s:g} s segments)",
+        "smoother": _smoother_name(),
         "rmse_smoothed_m": rmse(eg),
         "pcrlb_smoothing_rmse_m": pcrlb_fixed,
         "ratio_smoothed_over_filter": rmse(eg) / rmse(ef),
@@ -259,7 +281,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     corrections; the RMSE is that of the last round's smoothed tracks.
     """
     site, dets, rows, _truth, TT, match = ctx
-    clean = smooth_tracks(site, dets, rows, motion=_motion(), kernel=KERNEL)
+    clean = _smooth(site, dets, rows)
     e_clean, _ = errors(clean.tracks, match)
     raw = _bias_detections(dets, "rf1", 3.0)
     cur = raw
@@ -272,8 +294,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
         cal = calibrate_sensors(site, cur, brows, motion=_motion(), kernel=KERNEL)
         if first is None:
             first = cal.to_dict()
-            e0, _ = errors(smooth_tracks(site, cur, brows, motion=_motion(), kernel=KERNEL).tracks,
-                           _match(brows, TT))
+            e0, _ = errors(_smooth(site, cur, brows).tracks, _match(brows, TT))
         for sid, c in cal.sensors.items():
             total[sid] += c.az_bias_deg
         history.append({sid: round(c.az_bias_deg, 4) for sid, c in cal.sensors.items()})
@@ -282,10 +303,12 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
             break
     t_cal = time.perf_counter() - t0
     final_rows = _track(site, cur)
-    final = smooth_tracks(site, cur, final_rows, motion=_motion(), kernel=KERNEL)
+    final = _smooth(site, cur, final_rows)
     e_cal, _ = errors(final.tracks, _match(final_rows, TT))
     return {
         "section": "bias",
+        "smoother": _smoother_name(),
+        "calibration_model": "fixed q (one CV model): the joint bias estimate",
         "true_bias_deg": {"rf1": 3.0},
         "estimated_bias_deg": {k: v for k, v in total.items() if k in cal.sensors},
         "last_round_sigma_deg": {sid: c.sigma_deg for sid, c in cal.sensors.items()},
@@ -315,12 +338,14 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
             d = replace(d, az_deg=float(rng.uniform(0.0, 360.0)))
             n_out += 1
         out_dets.append(d)
-    res = {"section": "outliers", "fraction": fraction, "outliers": n_out}
+    res = {"section": "outliers", "smoother": _smoother_name(), "fraction": fraction, "outliers": n_out}
     for name, dd, kernel in (("clean_huber", dets, "huber"), ("outliers_huber", out_dets, "huber"),
                              ("outliers_cauchy", out_dets, "cauchy"), ("outliers_none", out_dets, "none")):
-        rep = smooth_tracks(site, dd, rows, motion=_motion(), kernel=kernel)
+        rep = _smooth(site, dd, rows, kernel=kernel)
         e, _ = errors(rep.tracks, match)
         res[f"rmse_{name}_m"] = rmse(e)
+        res[f"not_smoothed_{name}"] = sorted(str(k) for k, r in rep.results.items() if not r.smoothed)
+        res[f"issues_{name}"] = [str(i) for i in rep.issues][:5]
     res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]
     res["ratio_cauchy_outliers_over_clean"] = res["rmse_outliers_cauchy_m"] / res["rmse_clean_huber_m"]
     res["ratio_nonrobust_outliers_over_clean"] = res["rmse_outliers_none_m"] / res["rmse_clean_huber_m"]
@@ -432,7 +457,8 @@ def section_speed(quick: bool):
     n = 1800 if quick else 36000
     site, dets, rows, X = _long_track(n, 0.1)
     t0, c0 = time.perf_counter(), time.process_time()
-    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(0.5), time_limit_s=60.0)
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(0.5), time_limit_s=60.0,
+                       **SMOOTHER)
     t_batch, c_batch = time.perf_counter() - t0, time.process_time() - c0
     e = np.array([r.state for r in res.states])[:, :3] - X[:, :3]
     ms, cpu_ms, _ = _fixed_lag_steps(20, 80 if quick else 400)
@@ -441,6 +467,7 @@ def section_speed(quick: bool):
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     return {
         "section": "speed",
+        "smoother": _smoother_name(),
         "batch_states": n,
         "batch_s": t_batch,
         "batch_cpu_s": c_batch,
@@ -463,16 +490,20 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs for CI")
     ap.add_argument("--only", nargs="*", default=None, help="sections to run")
     ap.add_argument("--q-segment-s", type=float, default=Q_SEGMENT_S,
-                    help="segment length (s) of the per-segment process-noise scales of the headline smoother")
+                    help="segment length (s) of the per-segment process-noise scales of the headline smoother, "
+                         "used by every section (0: one fixed model)")
     a = ap.parse_args(argv)
     wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
     results = {}
     ctx = None
-    if "passive" in wanted or "bias" in wanted or "outliers" in wanted:
-        res, ctx = section_passive(a.quick, a.q_segment_s)
-        if "passive" in wanted:
-            results["passive"] = res
-            print(json.dumps(res))
+    SMOOTHER["q_segment_s"] = a.q_segment_s if a.q_segment_s and a.q_segment_s > 0 else None
+    if "passive" in wanted:
+        res, ctx = section_passive(a.quick)
+        results["passive"] = res
+        print(json.dumps(res))
+        sys.stdout.flush()
+    elif "bias" in wanted or "outliers" in wanted:
+        ctx = _context(a.quick)
     for name, fn in (("bias", section_bias), ("outliers", section_outliers), ("emitter", section_emitter),
                      ("speed", section_speed)):
         if name in wanted:

@@ -24,7 +24,7 @@ def test_smoothed_track_beats_filter_and_stays_near_the_smoothing_bound():
     n = 0
     for seed in range(4):
         dets, X, rows = recording(site, duration_s=30.0, seed=seed, q_mps2=Q)
-        rep = smooth_tracks(site, dets, rows, motion=CV)
+        rep = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None)  # the bound is for this fixed model
         assert not rep.issues and all(r.smoothed for r in rep.results.values())
         ef, _ = errors(rows, X)
         es, _ = errors(rep.tracks, X)
@@ -46,7 +46,7 @@ def test_smoothed_covariances_are_consistent_across_independent_runs():
     total, runs = 0.0, 16
     for seed in range(runs):
         dets, X, rows = recording(site, duration_s=20.0, seed=100 + seed, q_mps2=Q)
-        rep = smooth_tracks(site, dets, rows, motion=CV)
+        rep = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None)  # matched fixed model
         k = len(rows) // 2
         e = rep.tracks[k].state - X[k]
         total += float(e @ np.linalg.solve(rep.tracks[k].covariance_array, e))
@@ -62,7 +62,7 @@ def test_smoothing_matches_rts_when_the_filter_linearisation_is_already_good():
     tail = slice(40, None)  # after the EKF's start-up transient
     for seed in range(7, 11):
         dets, X, rows = recording(site, duration_s=30.0, seed=seed, q_mps2=Q)
-        es, _ = errors(smooth_tracks(site, dets, rows, motion=CV).tracks, X)
+        es, _ = errors(smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None).tracks, X)
         er, _ = errors(rts_smooth_tracks(rows, CV), X)
         sq_s += np.sum(es[tail] ** 2)
         sq_r += np.sum(er[tail] ** 2)
@@ -76,7 +76,7 @@ def test_huber_kernel_resists_uniform_outlier_bearings():
         sq = n = 0.0
         for seed in range(3):
             dets, X, rows = recording(site, duration_s=30.0, seed=seed, q_mps2=Q, outlier_fraction=0.08)
-            rep = smooth_tracks(site, dets, rows, motion=CV, kernel=kernel)
+            rep = smooth_tracks(site, dets, rows, motion=CV, kernel=kernel, q_segment_s=None)
             e, _ = errors(rep.tracks, X)
             sq += np.sum(e[20:] ** 2)
             n += len(e) - 20
@@ -111,7 +111,7 @@ def test_all_bearings_parallel_is_reported_as_degenerate_not_a_crash():
     # one azimuth-only sensor, target flying straight away from it: range and height are unobservable
     site = Site(sensors=(Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=1.0),))
     dets, _X, rows = recording(site, duration_s=10.0, seed=3, x0=(0.0, 500.0, 50.0, 0.0, 8.0, 0.0), q_mps2=1e-6)
-    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(1e-6))
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=ConstantVelocity(1e-6), q_segment_s=None)
     if res.smoothed:  # the weak prior can make it determinate: then the covariance must show the ignorance
         P = res.states[-1].covariance_array
         assert np.sqrt(P[1, 1]) > 10.0 * np.sqrt(P[0, 0])
@@ -123,7 +123,7 @@ def test_optimiser_stops_at_its_iteration_limit():
     site = passive_site()
     dets, _X, rows = recording(site, duration_s=10.0, seed=4)
     far = [replace(r, position=(r.position[0] + 400.0, r.position[1] - 300.0, r.position[2])) for r in rows]
-    res = smooth_track(site, far, {d.id: d for d in dets}, motion=CV, max_iterations=1)
+    res = smooth_track(site, far, {d.id: d for d in dets}, motion=CV, max_iterations=1, q_segment_s=None)
     assert res.solve.iterations == 1 and res.solve.stop in ("max_iterations", "converged")
 
 
@@ -152,9 +152,10 @@ def test_evidence_picks_a_larger_process_noise_for_a_manoeuvring_target():
     # truth with q = 8 (and a smoother told q = 1): the evidence must prefer the larger scales
     site = passive_site(rf_el=True)
     dets, X, rows = recording(site, duration_s=20.0, seed=8, q_mps2=8.0)
-    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV, q_scales=(0.25, 1.0, 4.0, 16.0))
+    res = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV, q_scales=(0.25, 1.0, 4.0, 16.0),
+                       q_segment_s=None)
     assert res.q_scale in (4.0, 16.0) and res.states[0].extra["q_scale"] == res.q_scale
-    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV)
+    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=CV, q_segment_s=None)
     e_a, _ = errors(res.states, X)
     e_f, _ = errors(fixed.states, X)
     assert np.sum(e_a**2) < np.sum(e_f**2)
@@ -167,9 +168,9 @@ def test_evidence_picks_a_larger_vertical_process_noise_for_a_climbing_target_on
     dets, X, rows = recording(site, duration_s=20.0, seed=8, q_mps2=8.0)
     cv = ConstantVelocity(1.0, q_vertical_mps2=0.1)
     res = smooth_track(site, rows, {d.id: d for d in dets}, motion=cv, q_scales=(1.0, 4.0, 16.0),
-                       q_vertical_scales=(1.0, 4.0, 16.0, 64.0, 256.0))
+                       q_vertical_scales=(1.0, 4.0, 16.0, 64.0, 256.0), q_segment_s=None)
     assert res.q_vertical_scale >= 16.0 and res.states[0].extra["q_vertical_scale"] == res.q_vertical_scale
-    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=cv)
+    fixed = smooth_track(site, rows, {d.id: d for d in dets}, motion=cv, q_segment_s=None)
     e_a, _ = errors(res.states, X)
     e_f, _ = errors(fixed.states, X)
     assert np.sum(e_a**2) < np.sum(e_f**2)
@@ -182,3 +183,37 @@ def test_per_axis_scaled_cv_equals_cv_with_the_scaled_densities():
     got = ScaledMotion(ConstantVelocity(3.0, q_vertical_mps2=0.3), 4.0, 16.0).process_noise(dt)
     want = ConstantVelocity(12.0, q_vertical_mps2=4.8).process_noise(dt)
     assert np.allclose(got, want, rtol=1e-12, atol=0.0)
+
+
+def test_default_smoother_estimates_process_noise_per_four_second_segment():
+    from droneshield.tracking.smoothing import DEFAULT_Q_SEGMENT_S
+
+    site = passive_site(rf_el=True)
+    dets, X, rows = recording(site, duration_s=20.0, seed=12, q_mps2=Q)
+    default = smooth_tracks(site, dets, rows, motion=CV)
+    explicit = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=4.0)
+    fixed = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None)
+    assert DEFAULT_Q_SEGMENT_S == 4.0
+    assert np.array_equal([r.state for r in default.tracks], [r.state for r in explicit.tracks])
+    sc = np.array([r.extra["q_segment_scales"] for r in default.tracks])
+    assert sc.shape == (len(rows), 2) and np.all(sc > 0)
+    # 20 s = 5 segments: at most 5 distinct horizontal scales along the track
+    assert len(np.unique(sc[:, 0])) <= 5
+    assert all("q_segment_scales" not in r.extra for r in fixed.tracks)
+    # on the matched model both smooth: below the filter's error
+    ef, _ = errors(rows, X)
+    es, _ = errors(default.tracks, X)
+    assert np.sum(es**2) < np.sum(ef**2)
+
+
+def test_per_track_scales_and_invalid_segment_lengths_are_refused_with_the_default():
+    import pytest
+
+    site = passive_site()
+    dets, _X, rows = recording(site, duration_s=5.0, seed=1)
+    by_id = {d.id: d for d in dets}
+    with pytest.raises(ValueError, match="q_segment_s=None"):
+        smooth_track(site, rows, by_id, motion=CV, q_scales=(1.0, 2.0))
+    for bad in (0.0, -4.0):
+        with pytest.raises(ValueError, match="q_segment_s must be > 0"):
+            smooth_tracks(site, dets, rows, motion=CV, q_segment_s=bad)

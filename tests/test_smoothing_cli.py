@@ -26,11 +26,33 @@ def test_smooth_writes_smoothed_rows_in_the_tracks_format(tmp_path, capsys):
     out = formats.read_tracks(tmp_path / "sm.jsonl")
     assert not out.issues and len(out.records) == len(rows)
     assert all(r.extra.get("smoothed") for r in out.records)
+    # the default is the per-segment process noise (4 s segments)
+    assert all(len(r.extra["q_segment_scales"]) == 2 for r in out.records)
     ef, _ = errors(rows, X)
     es, _ = errors(out.records, X)
     assert np.mean(np.sum(es**2, 1)) < np.mean(np.sum(ef**2, 1))
     summary = json.loads(capsys.readouterr().err.strip().splitlines()[-1].split(": ", 1)[1])
-    assert summary["smoothed"] == 1 and summary["bad_lines"] == 0
+    assert summary["smoothed"] == 1 and summary["bad_lines"] == 0 and summary["q_segment_s"] == 4.0
+
+
+def test_smooth_with_q_segment_s_zero_uses_one_fixed_model(tmp_path, capsys):
+    _site, _dets, X, rows = _files(tmp_path)
+    base = ["smooth", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
+            "--tracks", str(tmp_path / "tracks.jsonl"), "--q-mps2", "1"]
+    assert main(base + ["--out", str(tmp_path / "fixed.jsonl"), "--q-segment-s", "0"]) == 0
+    summary = json.loads(capsys.readouterr().err.strip().splitlines()[-1].split(": ", 1)[1])
+    assert summary["q_segment_s"] is None
+    out = formats.read_tracks(tmp_path / "fixed.jsonl").records
+    assert all(r.extra.get("smoothed") and "q_segment_scales" not in r.extra for r in out)
+    ef, _ = errors(rows, X)
+    es, _ = errors(out, X)
+    assert np.mean(np.sum(es**2, 1)) < np.mean(np.sum(ef**2, 1))
+    # --adapt-q alone selects the fixed model with one evidence-chosen scale per track
+    assert main(base + ["--out", str(tmp_path / "adapt.jsonl"), "--adapt-q", "--quiet"]) == 0
+    out = formats.read_tracks(tmp_path / "adapt.jsonl").records
+    assert all("q_scale" in r.extra and "q_segment_scales" not in r.extra for r in out)
+    assert main(base + ["--out", "-", "--q-segment-s", "-1"]) == 1
+    assert "--q-segment-s must be >= 0" in capsys.readouterr().err
 
 
 def test_smooth_reports_bad_lines_and_missing_ids_but_writes_everything(tmp_path, capsys):
@@ -71,6 +93,7 @@ def test_track_smooth_option_writes_smoothed_tracks(tmp_path):
     assert rc == 0 and rows
     live = [r for r in rows if r.status != "deleted"]
     assert live and all(r.extra.get("smoothed") for r in live)
+    assert all("q_segment_scales" in r.extra for r in live)  # the same default as `droneshield smooth`
 
 
 def test_bad_options_are_usage_errors(tmp_path, capsys):

@@ -26,7 +26,7 @@ def test_window_holds_only_the_last_lag_seconds_and_is_smoothed():
     assert 4.0 <= win[-1].t - win[0].t <= 5.0 + 1e-9
     # the oldest state of the window has 5 s of future data: closer to the batch smoother than the filter is
     k = next(i for i, r in enumerate(rows) if r.t == win[0].t)
-    batch = smooth_tracks(site, dets, rows, motion=ConstantVelocity(1.0)).tracks
+    batch = smooth_tracks(site, dets, rows, motion=ConstantVelocity(1.0), q_segment_s=None).tracks
     e_lag = np.linalg.norm(win[0].state[:3] - X[k, :3])
     e_filter = np.linalg.norm(rows[k].state[:3] - X[k, :3])
     e_batch = np.linalg.norm(batch[k].state[:3] - X[k, :3])

@@ -17,7 +17,7 @@ RUNS = 20
 def _position_nees_series(seed):
     site = passive_site()
     dets, X, rows = recording(site, duration_s=30.0, seed=500 + seed, q_mps2=Q)
-    rep = smooth_tracks(site, dets, rows, motion=CV)
+    rep = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None)  # the matched, fixed model
     assert not rep.issues
     e = np.array([r.state for r in rep.tracks])[:, :3] - X[:, :3]
     P = np.array([r.covariance_array for r in rep.tracks])[:, :3, :3]
@@ -128,7 +128,7 @@ def test_segment_scales_rise_where_the_target_manoeuvres():
     h = np.array([r.extra["q_segment_scales"][0] for r in rep.tracks])
     late, early = np.median(h[t >= 25.0]), np.median(h[t < 20.0])
     assert late > 4.0 * early
-    fixed = smooth_tracks(site, dets, rows, motion=CV)
+    fixed = smooth_tracks(site, dets, rows, motion=CV, q_segment_s=None)
 
     def nees_late(r):
         e = np.array([s.state for s in r.tracks])[t >= 20.0, :3] - X[t >= 20.0, :3]

@@ -2,6 +2,12 @@
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
                        [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
+                       [--q-segment-s 4]
+
+The process noise is estimated per 4 s segment of each track by default
+(``--q-segment-s``; ``--q-segment-s 0`` or ``--adapt-q`` use one fixed CV model
+per run or per track): the configuration of the acceptance figures in
+``docs/smoothing.md``.
 
 Writes the same ``tracks.jsonl`` format: every input row, with each track's
 state and covariance replaced by the smoothed ones (``"smoothed": true`` in
@@ -44,10 +50,12 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--q-vertical-mps2", type=float, default=0.3,
                         help="vertical spectral density, m^2/s^3 (default 0.3: drones hold altitude)")
     parser.add_argument("--adapt-q", action="store_true",
-                        help="per track, pick the process-noise scale (1/8 .. 8 x) of highest evidence (7 solves)")
+                        help="one process-noise scale per track (1/8 .. 8 x) of highest evidence (7 solves) instead "
+                             "of per-segment scales (ignored when --q-segment-s > 0 is given)")
     parser.add_argument("--q-segment-s", type=float, default=None,
-                        help="let the process noise vary along each track: horizontal/vertical scales per segment "
-                             "of this many seconds, by regularised marginal likelihood (e.g. 4; overrides --adapt-q)")
+                        help="the process noise varies along each track: horizontal/vertical scales per segment of "
+                             "this many seconds, by regularised marginal likelihood (default 4; 0 = one fixed model; "
+                             "without it, --adapt-q selects the fixed model with one scale per track)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
     parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
 
@@ -81,6 +89,9 @@ def _check(args):
         raise ValueError(f"--max-iterations must be >= 1, got {args.max_iterations}")
     if not (args.time_limit_s > 0):
         raise ValueError(f"--time-limit-s must be > 0, got {args.time_limit_s}")
+    seg = getattr(args, "q_segment_s", None)
+    if seg is not None and not (seg >= 0):
+        raise ValueError(f"--q-segment-s must be >= 0 (0 = one fixed model), got {seg}")
 
 
 def motion_from_args(args):
@@ -92,15 +103,22 @@ def motion_from_args(args):
 
 def smooth_rows(site, detections, tracks, args):
     """(rows, issues, summary dict) of the factor-graph smoother with the command's options."""
-    from droneshield.tracking.smoothing import smooth_tracks
+    from droneshield.tracking.smoothing import DEFAULT_Q_SEGMENT_S, smooth_tracks
 
-    scales = ADAPT_Q_SCALES if getattr(args, "adapt_q", False) else None
+    seg = getattr(args, "q_segment_s", None)
+    adapt = getattr(args, "adapt_q", False)
+    if seg is None:
+        seg = None if adapt else DEFAULT_Q_SEGMENT_S
+    elif seg == 0:
+        seg = None
+    scales = ADAPT_Q_SCALES if adapt and seg is None else None
     rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
                         max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales,
-                        q_segment_s=getattr(args, "q_segment_s", None))
+                        q_segment_s=seg)
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
                **({"q_scale": {str(k): r.q_scale for k, r in rep.results.items()}} if scales else {}),
+               "q_segment_s": seg,
                "iterations": {str(k): r.solve.iterations for k, r in rep.results.items() if r.solve is not None},
                "issues": len(rep.issues)}
     return rep.tracks, rep.issues, summary

@@ -11,6 +11,7 @@ degrees at the API, radians inside the factors.
 * :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
 """
 from .batch import (
+    DEFAULT_Q_SEGMENT_S,
     ScaledMotion,
     SmoothedTrack,
     SmoothingIssue,
@@ -34,6 +35,7 @@ from .fixed_lag import FixedLagSmoother
 from .rts import rts_smooth, rts_smooth_tracks
 
 __all__ = [
+    "DEFAULT_Q_SEGMENT_S",
     "CalibrationResult",
     "EmitterEstimate",
     "FixedLagSmoother",

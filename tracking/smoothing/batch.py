@@ -58,6 +58,9 @@ __all__ = [
 
 #: detections closer in time than this share one state variable (s)
 MERGE_TOL_S = 1e-6
+# s: default segment length of the per-segment process-noise scales (``q_segment_s``); the acceptance
+# figures of docs/smoothing.md are measured with it. ``q_segment_s=None`` selects one fixed model per run.
+DEFAULT_Q_SEGMENT_S = 4.0
 
 
 def default_motion():
@@ -496,7 +499,7 @@ def smooth_track(
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
     q_vertical_scales: Sequence[float] | None = None,
-    q_segment_s: float | None = None,
+    q_segment_s: float | None = DEFAULT_Q_SEGMENT_S,
 ) -> SmoothedTrack:
     """Smooth one track (its rows, any order) against the detections it used; never raises on bad data.
 
@@ -510,13 +513,22 @@ def smooth_track(
     then the vertical scale, then the horizontal again. The chosen scales are
     in each row's ``extra["q_scale"]`` (and ``extra["q_vertical_scale"]``).
 
-    ``q_segment_s``: instead, let the process noise vary along the track —
-    horizontal and vertical scales per segment of this many seconds, by EM
+    ``q_segment_s`` (the default, :data:`DEFAULT_Q_SEGMENT_S` = 4 s): let the
+    process noise vary along the track — horizontal and vertical scales per
+    segment of this many seconds, by regularised marginal likelihood
     (:func:`segment_q_em`); each row's ``extra["q_segment_scales"]`` is the
     ``[horizontal, vertical]`` scale of the step that ends at it.
+    ``q_segment_s=None``: one fixed model (``motion`` as given, or scaled per
+    track by ``q_scales`` / ``q_vertical_scales``, which need ``None`` here).
     """
     if kernel not in KERNELS:
         raise ValueError(f"unknown robust kernel {kernel!r}; known: {sorted(KERNELS)}")
+    if q_segment_s is not None:
+        if not (float(q_segment_s) > 0):
+            raise ValueError(f"q_segment_s must be > 0 s or None (one fixed model), got {q_segment_s!r}")
+        if q_scales or q_vertical_scales:
+            raise ValueError("q_scales / q_vertical_scales choose one scale per track: pass q_segment_s=None "
+                             "(the default is per-segment scales)")
     snaps = sorted(snaps, key=lambda s: s.t)
     track = snaps[0].track
     motion = default_motion() if motion is None else motion
@@ -641,7 +653,8 @@ def _smooth_track_segments(site, snaps, det_by_id, motion, kernel, max_iteration
         return SmoothedTrack(track, list(snaps), False, None, graph.n_detections, tuple(issues))
     if out is None:
         # too little to adapt: the plain smoother (which reports why, or smooths a two-state track)
-        return smooth_track(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation)
+        return smooth_track(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation,
+                            q_segment_s=None)
     problem, graph, result, lam, _its = out
     rows, issues = _finish(track, problem, graph, result, time_limit_s, snaps)
     if rows is None:
@@ -664,9 +677,12 @@ def smooth_tracks(
     prior_inflation: float = 100.0,
     q_scales: Sequence[float] | None = None,
     q_vertical_scales: Sequence[float] | None = None,
-    q_segment_s: float | None = None,
+    q_segment_s: float | None = DEFAULT_Q_SEGMENT_S,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
+
+    The process noise is per segment of ``q_segment_s`` seconds by default
+    (4 s, see :func:`smooth_track`); ``q_segment_s=None`` uses one fixed model.
 
     Rows with status ``deleted`` are passed through. Output keeps the input
     row order. ``total_time_limit_s`` bounds the whole run: tracks left when

@@ -467,8 +467,11 @@ class LeastSquaresProblem:
         variables = [int(v) for v in np.atleast_1d(variables)]
         d = self._dims[variables[0]] if variables else 0
         out = np.empty((len(variables), d, d))
-        for i, v in enumerate(variables):
-            out[i] = m.marginalCovariance(v)
+        try:
+            for i, v in enumerate(variables):
+                out[i] = m.marginalCovariance(v)
+        except RuntimeError as exc:  # GTSAM's IndeterminateLinearSystemException, raised while back-substituting
+            raise ValueError(f"indeterminate system: some variables are unobservable ({str(exc).strip().splitlines()[0]})")
         return out
 
     def state_information(self, x: np.ndarray, variables) -> np.ndarray:
