@@ -36,8 +36,9 @@ def test_track_cli_reads_stdin_and_writes_stdout(tmp_path, monkeypatch, capsys):
     for r in rows:
         assert r.covariance_array.shape == (6, 6)
         assert r.sensors == ("r1",) and len(r.detections) == 1 and r.detections[0] in ids
-    # confirmed at the 3rd scan (t = 2), then one row per scan up to t = 11
-    assert [r.t for r in rows] == [float(t) for t in range(2, 12)]
+    # confirmed at the 2nd scan (t = 1): in 1 false alarm per scan the second report
+    # puts the track score past Wald's ln(0.9 / 1e-4); then one row per scan up to t = 11
+    assert [r.t for r in rows] == [float(t) for t in range(1, 12)]
     summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
     assert summary["snapshots_written"] == len(rows) and summary["bad_lines"] == 0
 

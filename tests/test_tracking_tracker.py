@@ -1,10 +1,12 @@
 """The streaming Tracker: confirmation, deletion, gating, out-of-sequence, bad input, bounds."""
+import dataclasses
 import time
 
 import numpy as np
 from _tracking_helpers import by_time, passive_site, radar, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
+from droneshield.tracking.scoring import wald_thresholds
 from scipy.stats import chi2
 
 
@@ -16,13 +18,46 @@ def _radar_run(targets, duration, **kw):
 
 def test_m_of_n_confirmation_happens_on_the_mth_hit():
     site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 6.0)
-    tracker = Tracker(site, confirm={"m": 3, "n": 5})
+    tracker = Tracker(site, confirm={"m": 3, "n": 5, "rule": "mofn"})
     first_confirmed = None
     for batch in by_time(dets):
         snaps = tracker.process(batch)
         if snaps and first_confirmed is None:
             first_confirmed = snaps[0].t
     assert first_confirmed == 2.0  # born at t=0 (1 hit), hits at 1 and 2 -> 3 of 3
+
+
+def test_wald_thresholds_follow_the_error_probabilities():
+    up, low = wald_thresholds(1e-4, 0.1)
+    assert np.isclose(up, np.log(0.9 / 1e-4)) and np.isclose(low, np.log(0.1 / (1.0 - 1e-4)))
+    rules = TrackerConfig(confirm={"llr_confirm": "wald", "false_track_prob": 1e-3, "missed_track_prob": 0.2})
+    t = Tracker(Site(sensors=(radar(),)), rules)
+    assert np.isclose(t.rules.llr_confirm, np.log(0.8 / 1e-3))
+
+
+def _first_confirmed_t(site, dets, **kw):
+    tracker = Tracker(site, **kw)
+    for batch in by_time(dets):
+        snaps = tracker.process(batch)
+        if snaps:
+            return snaps[0].t
+    return None
+
+
+def test_llr_confirmation_needs_fewer_hits_in_low_clutter():
+    # One radar report per second from t=0. Declared clutter-free (density floor
+    # 1e-3 per scan over the 2*pi*pi*3000 rad^2 m volume), the second report adds
+    # ln P_D + ln N(y; 0, S) - ln(lambda) ~ 18 - (NIS + ln det 2 pi S) / 2 to the
+    # score, far above Wald's ln(0.9 / 1e-4) = 9.2: confirmed at t=1. Declaring
+    # 10^6 false alarms per scan makes -ln(lambda) ~ -2.6, so the score never
+    # gets there and the 3-of-5 rule confirms at t=2, as without the score.
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 6.0)
+    assert _first_confirmed_t(site, dets) == 1.0
+    noisy = Site(sensors=(dataclasses.replace(site.sensors[0], clutter_per_scan=1e6),))
+    assert _first_confirmed_t(noisy, dets) == 2.0
+    assert _first_confirmed_t(site, dets, confirm={"rule": "mofn"}) == 2.0
+    # Score alone in that clutter: the hits never reach the threshold.
+    assert _first_confirmed_t(noisy, dets, confirm={"rule": "llr"}) is None
 
 
 def test_confirmed_track_is_deleted_after_max_misses():

@@ -47,8 +47,16 @@ DEFAULT_CONFIRM: Mapping[str, Any] = {
     # M-of-N over detection opportunities (scans of a sensor that covers the track).
     "m": 3,
     "n": 5,
-    # Alternatively confirm when the log-likelihood-ratio score reaches this (None: use M-of-N).
-    "llr_confirm": None,
+    # Confirmation by the track score (log-likelihood ratio, clutter density of each
+    # sensor included; see tracking/scoring.py): "wald" (Wald's sequential test: the
+    # upper threshold ln((1 - missed_track_prob) / false_track_prob)), a number (that
+    # threshold), or None (M-of-N only).
+    "llr_confirm": "wald",
+    "false_track_prob": 1e-4,
+    "missed_track_prob": 0.1,
+    # How the two tests combine: "mofn", "llr" or "either" (the first to pass); None:
+    # "llr" when llr_confirm is set, else "mofn".
+    "rule": "either",
     # ... and only once the track's hits locate it: two radar/ADS-B reports, or bearings
     # of init.min_sensors distinct passive sensors (see Tracker._localised).
     "require_localised": True,
@@ -159,7 +167,15 @@ class TrackerConfig:
         if float(self.checkpoint_interval_s) <= 0.0:
             problems.append(f"checkpoint_interval_s must be > 0, got {self.checkpoint_interval_s!r}")
         c = self.confirm
-        if c["llr_confirm"] is None and not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
+        if c["rule"] not in (None, "mofn", "llr", "either"):
+            problems.append(f"confirm.rule must be mofn, llr, either or null, got {c['rule']!r}")
+        elif c["rule"] in ("llr", "either") and c["llr_confirm"] is None:
+            problems.append(f"confirm.rule {c['rule']!r} needs confirm.llr_confirm (\"wald\" or a number)")
+        if isinstance(c["llr_confirm"], str) and c["llr_confirm"] != "wald":
+            problems.append(f"confirm.llr_confirm must be \"wald\", a number or null, got {c['llr_confirm']!r}")
+        if not (0.0 < float(c["false_track_prob"]) < 1.0 and 0.0 < float(c["missed_track_prob"]) < 1.0):
+            problems.append("confirm.false_track_prob and missed_track_prob must be in (0, 1)")
+        if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CONFIRMED", "DELETED", "STATUS_NAMES", "TENTATIVE", "ScoreRules", "record_opportunity"]
+__all__ = ["CONFIRMED", "DELETED", "STATUS_NAMES", "TENTATIVE", "ScoreRules", "record_opportunity", "wald_thresholds"]
 
 TENTATIVE, CONFIRMED, DELETED = 0, 1, 2
 STATUS_NAMES = ("tentative", "confirmed", "deleted")
@@ -52,6 +52,17 @@ def record_opportunity(hist: np.ndarray, n_opp: np.ndarray, misses: np.ndarray, 
     return hist, n_opp + 1, np.where(hit, 0, misses + 1)
 
 
+def wald_thresholds(false_track_prob: float, missed_track_prob: float) -> tuple[float, float]:
+    """Wald's sequential-test thresholds on the track LLR: (confirm, reject).
+
+    With alpha the accepted probability of confirming a false track and beta that
+    of rejecting a true one, confirm at :math:`\\ln((1-\\beta)/\\alpha)` and reject at
+    :math:`\\ln(\\beta/(1-\\alpha))` (Wald 1945; Blackman & Popoli 6.2).
+    """
+    a, b = float(false_track_prob), float(missed_track_prob)
+    return float(np.log((1.0 - b) / a)), float(np.log(b / (1.0 - a)))
+
+
 @dataclass(frozen=True)
 class ScoreRules:
     """Confirmation and deletion rules (see module docstring); times in seconds."""
@@ -59,6 +70,8 @@ class ScoreRules:
     m: int = 3
     n: int = 5
     llr_confirm: float | None = None
+    rule: str = "mofn"
+    llr_reject: float = -np.inf
     max_misses: int = 6
     max_coast_s: float = 6.0
     llr_drop: float = 20.0
@@ -68,10 +81,19 @@ class ScoreRules:
 
     @classmethod
     def from_config(cls, confirm: Mapping, delete: Mapping) -> ScoreRules:
+        llr_confirm, llr_reject = confirm.get("llr_confirm"), -np.inf
+        if llr_confirm == "wald":
+            llr_confirm, llr_reject = wald_thresholds(float(confirm.get("false_track_prob", 1e-4)),
+                                                      float(confirm.get("missed_track_prob", 0.1)))
+        elif llr_confirm is not None:
+            llr_confirm = float(llr_confirm)
+        rule = confirm.get("rule") or ("mofn" if llr_confirm is None else "llr")
         return cls(
             m=int(confirm["m"]),
             n=int(confirm["n"]),
-            llr_confirm=None if confirm.get("llr_confirm") is None else float(confirm["llr_confirm"]),
+            llr_confirm=llr_confirm,
+            rule=rule,
+            llr_reject=llr_reject,
             max_misses=int(delete["max_misses"]),
             max_coast_s=float(delete["max_coast_s"]),
             llr_drop=float(delete["llr_drop"]),
@@ -95,13 +117,24 @@ class ScoreRules:
 
     def confirms(self, hist: np.ndarray, llr: np.ndarray) -> np.ndarray:
         """Bool: would a tentative track with this history/score be confirmed."""
-        if self.llr_confirm is not None:
-            return llr >= self.llr_confirm
-        return self.hits_in_window(hist) >= self.m
+        by_llr = llr >= (np.inf if self.llr_confirm is None else self.llr_confirm)
+        if self.rule == "llr":
+            return by_llr
+        by_mofn = self.hits_in_window(hist) >= self.m
+        return by_mofn | by_llr if self.rule == "either" else by_mofn
 
-    def drops_tentative(self, n_opp: np.ndarray, t_since_update_s: np.ndarray) -> np.ndarray:
-        """Bool: a tentative track that failed to confirm in time."""
-        return (n_opp >= self.n) | (t_since_update_s > self.tentative_max_coast_s)
+    def drops_tentative(self, n_opp: np.ndarray, t_since_update_s: np.ndarray, llr: np.ndarray | None = None) -> np.ndarray:
+        """Bool: a tentative track that failed to confirm in time.
+
+        M-of-N (alone or with the score): N opportunities passed; score alone: the
+        score fell to Wald's lower threshold (``llr_reject``) or 4 N opportunities
+        passed undecided. Either way after ``tentative_max_coast_s`` without update.
+        """
+        coast = t_since_update_s > self.tentative_max_coast_s
+        if self.rule == "llr":
+            low = np.zeros(len(n_opp), bool) if llr is None else llr <= self.llr_reject
+            return low | (n_opp >= 4 * self.n) | coast
+        return (n_opp >= self.n) | coast
 
     def deletes_confirmed(self, misses: np.ndarray, t_since_update_s: np.ndarray, llr: np.ndarray, llr_max: np.ndarray) -> np.ndarray:
         """Bool: a confirmed track to delete (misses, coasting time or score drop)."""

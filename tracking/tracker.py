@@ -775,7 +775,7 @@ class Tracker:
         self.stats["tracks_confirmed"] += int(newly.sum())
         dt = t - c["t_hit"]
         in_group = c["group"] >= 0
-        drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, rules.drops_tentative(c["n_opp"], dt))
+        drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, rules.drops_tentative(c["n_opp"], dt, c["llr"]))
         drop |= (c["status"] == TENTATIVE) & (outside | (vague & (c["group"] < 0)))
         conf = c["status"] == CONFIRMED
         kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside | vague)
