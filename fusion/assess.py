@@ -21,7 +21,12 @@ from typing import Any
 from droneshield.core.types import Assessment, Detection, Site, TrackState
 
 from .alerts import AlertConfig, AlertEngine, alert_config
-from .evidence import EvidenceBuilder, EvidenceConfig, asset_entry_time_s
+from .evidence import (
+    EvidenceBuilder,
+    EvidenceConfig,
+    asset_entry_time_s,
+    association_weights,
+)
 from .score import PAPER_WEIGHTS, FusionWeights, fuse
 
 __all__ = ["AlertEvent", "alert_timeline", "assess_tracks"]
@@ -58,11 +63,17 @@ def assess_tracks(
     ``events``, when a list, receives an :class:`AlertEvent` at every level change.
     Deleted snapshots end their track's state; tentative ones are skipped.
     """
-    builder = EvidenceBuilder(site, detections, evidence_config or EvidenceConfig())
+    cfg = evidence_config or EvidenceConfig()
+    detections = list(detections)
+    tracks = sorted(tracks, key=lambda s: float(s.t))
+    # Posterior association probabilities (JPDA marginals) over all tracks: a bearing shared by two
+    # tracks counts half for each (evidence.association_weights).
+    beta = association_weights(site, tracks, detections, cfg) if cfg.soft_association else None
+    builder = EvidenceBuilder(site, detections, cfg, association=beta)
     engine = AlertEngine(alert_config(alerts) if isinstance(alerts, str) else alerts)
     w = weights.as_dict()
     rows: list[Assessment] = []
-    for snap in sorted(tracks, key=lambda s: float(s.t)):
+    for snap in tracks:
         if snap.status == "deleted":
             builder.forget(snap.track)
             engine.forget(snap.track)

@@ -67,7 +67,7 @@ from typing import Any
 
 import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
-from droneshield.tracking.measurements import DRONE_SIZE_M
+from droneshield.tracking.measurements import DRONE_SIZE_M, measurement_for
 
 __all__ = [
     "DRONE_CLASSES",
@@ -75,6 +75,7 @@ __all__ = [
     "EvidenceBuilder",
     "EvidenceConfig",
     "TrackEvidence",
+    "association_weights",
     "context_score",
     "evidence_for_tracks",
     "local_hour",
@@ -114,6 +115,16 @@ class EvidenceConfig:
     camera_reference_size_m: float | None = None
     adsb_gate_m: float = 150.0
     adsb_velocity_gate_mps: float = 25.0
+    # Soft association (association_weights, used by assess_tracks / evidence_for_tracks):
+    soft_association: tuple[str, ...] = ("rf", "acoustic")  # modalities counted by JPDA marginals; () = hard
+    association_false_reports_per_scan: float = 1.0  # clutter: false reports per scan over the measurement space
+    association_q_m2ps3: float = 1.0  # CV process noise for predicting a track to a detection's time
+    association_max_gap_s: float = 3.0  # a track competes for a detection within this of one of its snapshots
+    min_effective_detections: float = 0.5  # soft count below this = the modality is silent
+    association_min_beta: float = 1e-3  # smaller marginals are dropped (unless the tracker made the pair)
+    association_emitter_iterations: int = 0  # > 0: re-estimate the emitter prior pi_k (measured: no gain)
+    association_min_emitter: float = 0.05
+    association_duplicate_gate: float = 11.34  # chi-square 3 dof 99 %: closer tracks are duplicates, not rivals
 
     def __post_init__(self):
         if not self.window_s > 0:
@@ -287,16 +298,27 @@ class _TrackWindow:
 
 
 class EvidenceBuilder:
-    """Streaming evidence for many tracks.
+    r"""Streaming evidence for many tracks.
 
     ``EvidenceBuilder(site, detections, config)`` indexes the detections by id;
     feed track snapshots in time order with :meth:`update` and get a
     :class:`TrackEvidence` for each. Memory is bounded by the window.
+    ``association`` (from :func:`association_weights`) replaces the tracker's hard
+    association for the soft modalities (``config.soft_association``): a track
+    receives every detection d of the span its expected count covers (the window's
+    first snapshot to t), weighted by its association probability
+    :math:`\beta_d`: :math:`n_m = \sum_d \beta_d`, :math:`\bar q_m = \sum_d \beta_d q_d / n_m`,
+    :math:`h_m = \min(1, n_m / e_m)`; a modality whose :math:`n_m` stays below
+    ``min_effective_detections`` counts as silent. Without it every detection the
+    tracker associated weighs 1 and no other counts.
     """
 
-    def __init__(self, site: Site, detections: Iterable[Detection] = (), config: EvidenceConfig = EvidenceConfig()):
+    def __init__(self, site: Site, detections: Iterable[Detection] = (), config: EvidenceConfig = EvidenceConfig(),
+                 association: Mapping[tuple[str, str], float] | None = None):
         self.site = site
         self.config = config
+        # (str(track), str(detection id)) -> beta from association_weights; absent pairs weigh 1.
+        self._beta = dict(association or {})
         self._sensors = site.sensors_by_id()
         self._det: dict[str, Detection] = {}
         self._adsb: list = []  # (t, icao24, enu position)
@@ -311,6 +333,17 @@ class EvidenceBuilder:
 
             self._origin = GeodeticOrigin(*site.origin)
         self.add_detections(detections)
+        # Soft-associated modalities: per track, the detections with their beta, in time order.
+        self._soft_mods = set(config.soft_association) if self._beta else set()
+        soft: dict[str, list] = {}
+        for (tr, did), b in self._beta.items():
+            d = self._det.get(did)
+            if d is not None:
+                soft.setdefault(tr, []).append((float(d.t), did, b))
+        self._soft = {}
+        for tr, rows in soft.items():
+            rows.sort()
+            self._soft[tr] = (np.array([r[0] for r in rows]), [r[1] for r in rows], np.array([r[2] for r in rows]))
 
     # -- inputs ---------------------------------------------------------------
     def add_detections(self, detections: Iterable[Detection]) -> None:
@@ -358,7 +391,8 @@ class EvidenceBuilder:
         # Time each snapshot stands for: the interval since the previous one (first: 0).
         dt = np.diff(times, prepend=times[0])
 
-        by_mod: dict[str, list] = {m: [] for m in MODALITY_SENSOR_TYPE}
+        by_mod: dict[str, list] = {m: [] for m in MODALITY_SENSOR_TYPE}  # (detection, beta)
+        key = str(snap.track)
         used_adsb = False
         seen: set = set()
         for x in win.snaps:
@@ -373,8 +407,16 @@ class EvidenceBuilder:
                 if sensor.type == "adsb":
                     used_adsb = True
                 m = SENSOR_TYPE_MODALITY.get(sensor.type)
-                if m is not None:
-                    by_mod[m].append(d)
+                if m is not None and not (m in self._soft_mods and (key, i) in self._beta):
+                    by_mod[m].append((d, 1.0))  # hard association (soft modality: track had no state near t_d)
+        soft = self._soft.get(key)
+        if soft is not None:
+            # Only over the span the expected count covers: from the window's first snapshot to t.
+            lo = np.searchsorted(soft[0], win.snaps[0][0], side="left")
+            hi = np.searchsorted(soft[0], t, side="right")
+            for j in range(lo, hi):
+                d = self._det[soft[1][j]]
+                by_mod[SENSOR_TYPE_MODALITY[self._sensors[d.sensor].type]].append((d, float(soft[2][j])))
 
         night = site_is_night(self.site, t, cfg.night_hours)
         values: dict[str, float | None] = {}
@@ -387,7 +429,8 @@ class EvidenceBuilder:
                 use = np.array([bool(x.extra.get("night_vision") or x.extra.get("thermal")) for x in all_sensors], bool)
             sensors = [x for x, u in zip(all_sensors, use) if u]
             ids_ok = {x.id for x in sensors}
-            received = [d for d in by_mod[m] if d.sensor in ids_ok]
+            got = [(d, b) for d, b in by_mod[m] if d.sensor in ids_ok]
+            received = [d for d, _ in got]
             if sensors:
                 w = np.array([x[4][m] for x in win.snaps])[:, use]  # (k, n_sensors)
                 pd = np.array([x.p_detect / max(x.scan_period_s, 1e-9) for x in sensors])
@@ -397,7 +440,11 @@ class EvidenceBuilder:
                 covered = bool(np.any(w > 0))
             else:
                 expected, camera_night, covered = 0.0, False, False
-            counts[m] = (len(received), expected)
+            beta = np.array([b for _, b in got])
+            n_eff = float(beta.sum()) if received else 0.0
+            if received and n_eff < cfg.min_effective_detections:
+                received = []  # what it got, other tracks explain: as good as silence
+            counts[m] = (len(received) if m not in self._soft_mods else round(n_eff if received else 0.0, 3), expected)
             if not received:
                 if not sensors and all_sensors:
                     missing[m] = "night: daylight cameras are blind"
@@ -414,8 +461,8 @@ class EvidenceBuilder:
                     continue
                 values[m] = None
                 continue
-            q = float(np.mean([_drone_likeness(d) for d in received]))
-            h = 1.0 if expected <= len(received) else len(received) / expected
+            q = float(np.dot(beta, [_drone_likeness(d) for d in received]) / n_eff)
+            h = 1.0 if expected <= n_eff else n_eff / expected
             values[m] = float(min(1.0, max(0.0, q * h**cfg.hit_rate_exponent)))
 
         cooperative = used_adsb or self._adsb_match(t, pos, vel)
@@ -469,7 +516,241 @@ def evidence_for_tracks(
     config: EvidenceConfig = EvidenceConfig(),
 ) -> list:
     """Batch helper: evidence for every snapshot of ``tracks`` (processed in time order)."""
-    builder = EvidenceBuilder(site, detections, config)
-    return [builder.update(s) for s in sorted(tracks, key=lambda s: float(s.t))]
+    detections = list(detections)
+    tracks = sorted(tracks, key=lambda s: float(s.t))
+    beta = association_weights(site, tracks, detections, config) if config.soft_association else None
+    builder = EvidenceBuilder(site, detections, config, association=beta)
+    return [builder.update(s) for s in tracks]
 
 
+
+
+def _measurement_volume(sensor, model) -> float:
+    """Volume of a sensor's measurement space in the model's units (rad, m, px): azimuth 2 pi,
+    elevation pi, range ``max_range_m``, camera pixels width x height, ADS-B position (2 max_range_m)^3."""
+    if sensor.type == "camera" and sensor.intrinsics is not None:
+        return float(sensor.intrinsics.width * sensor.intrinsics.height)
+    if sensor.type == "adsb":
+        return float((2.0 * sensor.max_range_m) ** 3)
+    comps = getattr(model, "COMPONENTS", ("az",))
+    vol = {"az": 2.0 * np.pi, "el": np.pi, "range": float(sensor.max_range_m)}
+    return float(np.prod([vol[c] for c in comps]))
+
+
+def _duplicate_pairs(di: np.ndarray, lik: np.ndarray, xp: np.ndarray, Pp: np.ndarray, gate: float):
+    """Ordered pairs (a, b) of (detection, track) rows for the same detection whose tracks are duplicates.
+
+    Two tracks are duplicates at t_d when their predicted ENU positions differ by less than
+    ``gate`` in Mahalanobis distance squared under the summed position covariance (3 dof):
+    :math:`(p_a - p_b)^T (P_a + P_b)^{-1} (p_a - p_b) < g`. Only rows with a non-negligible
+    likelihood (``lik`` > 1e-6 of the detection's best) are compared; ``gate <= 0`` disables it.
+    """
+    if gate <= 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    rows = np.flatnonzero(lik > 1e-6)
+    order = rows[np.argsort(di[rows], kind="stable")]
+    d_sorted = di[order]
+    starts = np.flatnonzero(np.r_[True, d_sorted[1:] != d_sorted[:-1]])
+    sizes = np.diff(np.r_[starts, len(order)])
+    a_list, b_list = [], []
+    for size in np.unique(sizes[sizes > 1]):
+        grp = order[starts[sizes == size][:, None] + np.arange(size)]  # (g, size)
+        ia, ib = np.triu_indices(size, 1)
+        a, b = grp[:, ia].ravel(), grp[:, ib].ravel()
+        dp = xp[a, 0:3] - xp[b, 0:3]
+        S = Pp[a, 0:3, 0:3] + Pp[b, 0:3, 0:3]
+        d2 = np.einsum("mi,mi->m", dp, np.linalg.solve(S, dp[..., None])[..., 0])
+        near = d2 < gate
+        a_list += [a[near], b[near]]
+        b_list += [b[near], a[near]]
+    if not a_list:
+        return np.zeros(0, int), np.zeros(0, int)
+    return np.concatenate(a_list), np.concatenate(b_list)
+
+
+def _cv_predict(x: np.ndarray, P: np.ndarray, dt: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Constant-velocity prediction of ENU states ``x`` (M, 6) and covariances ``P`` (M, 6, 6) by ``dt`` (M,) s.
+
+    Continuous white-acceleration noise of spectral density ``q`` (m^2/s^3) per axis,
+    :math:`Q = q\\,[[|dt|^3/3, dt^2/2], [dt^2/2, |dt|]] \\otimes I_3`; ``dt`` may be negative
+    (a track seen first just after the detection is predicted back to it).
+    """
+    m = len(dt)
+    F = np.tile(np.eye(6), (m, 1, 1))
+    F[:, 0:3, 3:6] = dt[:, None, None] * np.eye(3)
+    a = np.abs(dt)
+    Q = np.zeros((m, 6, 6))
+    eye = np.eye(3)
+    Q[:, 0:3, 0:3] = (q * a**3 / 3.0)[:, None, None] * eye
+    Q[:, 0:3, 3:6] = Q[:, 3:6, 0:3] = (q * dt * a / 2.0)[:, None, None] * eye
+    Q[:, 3:6, 3:6] = (q * a)[:, None, None] * eye
+    xp = np.einsum("mij,mj->mi", F, x)
+    Pp = F @ P @ np.swapaxes(F, 1, 2) + Q
+    return xp, Pp
+
+
+def association_weights(
+    site: Site,
+    tracks: Iterable[TrackState],
+    detections: Iterable[Detection],
+    config: EvidenceConfig = EvidenceConfig(),
+) -> dict[tuple[str, str], float]:
+    r"""Posterior association probability :math:`\beta_{jd}` of detection d to track j (JPDA marginal).
+
+    For every detection of the modalities in ``config.soft_association`` (default RF
+    and acoustic: a bearing lies on a whole ray and falls into the gate of every
+    track near that ray), over every track alive at the detection's time
+    :math:`t_d` (s) plus a clutter hypothesis:
+
+    .. math::
+
+        \beta_{jd} = \frac{\pi_j \mathcal N(y_{jd}; 0, S_{jd})}
+                          {\lambda_c / P_D + \sum_{k \in \mathcal T(t_d) \setminus \mathcal D_j(t_d)}
+                           \pi_k \mathcal N(y_{kd}; 0, S_{kd})},
+        \qquad y_{kd} = z_d \ominus h_s(\hat x_k(t_d)),\quad
+        S_{kd} = H_{kd} P_k(t_d) H_{kd}^T + R_d
+
+    * :math:`\hat x_k(t_d), P_k(t_d)`: track k's last snapshot strictly before
+      :math:`t_d` (else its first one after), ENU m and m/s with its 6x6
+      covariance, predicted to :math:`t_d` by a constant-velocity model
+      (:func:`_cv_predict`, ``association_q_m2ps3``). A track is alive when that
+      snapshot lies within ``association_max_gap_s`` of :math:`t_d` and the track
+      was not deleted before it; only tracks that are ever confirmed compete
+      (their tentative snapshots count).
+    * :math:`h_s, H, R_d`: the sensor's measurement model, its Jacobian and noise
+      from :func:`droneshield.tracking.measurements.measurement_for` (angles in
+      rad, residual wrapped).
+    * :math:`\lambda_c = N_{fa} / V`: ``association_false_reports_per_scan``
+      false reports spread over the sensor's measurement space of volume V
+      (:func:`_measurement_volume`: 2 pi rad of azimuth, times pi rad of
+      elevation when measured); :math:`P_D` the sensor's ``p_detect``.
+    * :math:`\mathcal D_j(t_d)`: duplicates of j (same target, two tracks: predicted
+      positions closer than ``association_duplicate_gate`` in squared Mahalanobis
+      distance, :func:`_duplicate_pairs`) are not rivals of j, so two tracks of one
+      drone each keep the full marginal instead of half.
+    * :math:`\pi_k`: emitter prior, 1 by default; with
+      ``association_emitter_iterations`` > 0 it is re-estimated as track k's
+      whole-life soft count over its expected count (clipped to
+      [``association_min_emitter``, 1]); measured no better on the fusion suite,
+      hence off.
+
+    A bearing equally likely under two tracks gives each about 1/2; one that
+    track j explains far better gives the other ~0. Detections the tracker gave
+    a track with no state near :math:`t_d` are absent (they keep weight 1).
+
+    Returns ``{(str(track), str(detection id)): beta}`` for every pair with
+    beta >= ``association_min_beta`` and every pair the tracker made.
+    """
+    cfg = config
+    mods = set(cfg.soft_association)
+    sensors = site.sensors_by_id()
+    snaps = [s for s in tracks]
+    confirmed = {str(s.track) for s in snaps if s.status == "confirmed"}
+    deleted_at: dict[str, float] = {}
+    per_track: dict[str, list[TrackState]] = {}
+    for s in sorted(snaps, key=lambda s: float(s.t)):
+        key = str(s.track)
+        if key not in confirmed:
+            continue
+        if s.status == "deleted":
+            deleted_at.setdefault(key, float(s.t))
+            continue
+        per_track.setdefault(key, []).append(s)
+    # (track, det) pairs the tracker made, for the soft modalities only.
+    det_by_id = {str(d.id): d for d in detections}
+    used: dict[str, set[str]] = {}
+    for key, ss in per_track.items():
+        for s in ss:
+            for i in s.detections:
+                d = det_by_id.get(str(i))
+                sen = None if d is None else sensors.get(d.sensor)
+                if sen is not None and SENSOR_TYPE_MODALITY.get(sen.type) in mods:
+                    used.setdefault(str(i), set()).add(key)
+    if not per_track:
+        return {}
+    keys = list(per_track)
+    tt = [np.array([float(s.t) for s in per_track[k]]) for k in keys]
+    xs = [np.array([s.state for s in per_track[k]]) for k in keys]
+    Ps = [np.array([s.covariance_array for s in per_track[k]]) for k in keys]
+    t_del = np.array([deleted_at.get(k, np.inf) for k in keys])
+
+    out: dict[tuple[str, str], float] = {}
+    groups: dict[str, list] = {}  # modality -> per-sensor (dets, det index, track index, likelihood, clutter, e_k)
+    by_sensor: dict[str, list[Detection]] = {}
+    for d in det_by_id.values():
+        sen = sensors.get(d.sensor)
+        if sen is not None and SENSOR_TYPE_MODALITY.get(sen.type) in mods:
+            by_sensor.setdefault(d.sensor, []).append(d)
+    for sid, dets in by_sensor.items():
+        sen = sensors[sid]
+        model, z = measurement_for(sen, dets)
+        td = np.array([float(d.t) for d in dets])
+        # Every (detection, alive track) pair: the track's snapshot nearest before t_d (else after).
+        pd_idx, pk_idx, px, pP, pdt = [], [], [], [], []
+        for k in range(len(keys)):
+            j = np.searchsorted(tt[k], td, side="left") - 1
+            after = j < 0
+            j = np.where(after, 0, j)
+            dt = td - tt[k][j]
+            alive = (np.abs(dt) <= cfg.association_max_gap_s) & (td < t_del[k])
+            if not alive.any():
+                continue
+            sel = np.flatnonzero(alive)
+            pd_idx.append(sel)
+            pk_idx.append(np.full(len(sel), k))
+            px.append(xs[k][j[sel]])
+            pP.append(Ps[k][j[sel]])
+            pdt.append(dt[sel])
+        if not pd_idx:
+            continue
+        di, ki = np.concatenate(pd_idx), np.concatenate(pk_idx)
+        xp, Pp = _cv_predict(np.concatenate(px), np.concatenate(pP), np.concatenate(pdt), cfg.association_q_m2ps3)
+        m = model.take(di) if model.n_rows > 1 else model
+        H = m.jacobian(xp)  # (M, dim, 6)
+        S = H @ Pp @ np.swapaxes(H, 1, 2) + m.R()
+        y = m.residual(z[di], m.h(xp))
+        dim = y.shape[1]
+        Sinv = np.linalg.inv(S)
+        maha = np.einsum("mi,mij,mj->m", y, Sinv, y)
+        _, logdet = np.linalg.slogdet(S)
+        loglik = -0.5 * (maha + logdet + dim * np.log(2.0 * np.pi))
+        # Normalise per detection in log space (clutter term included) for numerical safety.
+        lam = cfg.association_false_reports_per_scan / _measurement_volume(sen, m)
+        log_c = np.log(max(lam, 1e-300) / max(sen.p_detect, 1e-9))
+        top = np.full(len(dets), log_c)
+        np.maximum.at(top, di, loglik)
+        lik = np.exp(loglik - top[di])
+        dup = _duplicate_pairs(di, lik, xp, Pp, cfg.association_duplicate_gate)
+        # Detections expected from each track over its life in this sensor's range (emitter rate).
+        exp_k = np.zeros(len(keys))
+        for k in range(len(keys)):
+            inside = np.linalg.norm(xs[k][:, 0:3] - sen.position_array, axis=1) <= sen.max_range_m
+            exp_k[k] = float(np.diff(tt[k]) @ inside[1:]) * sen.p_detect / max(sen.scan_period_s, 1e-9)
+        groups.setdefault(SENSOR_TYPE_MODALITY[sen.type], []).append(
+            (dets, di, ki, lik, np.exp(log_c - top), exp_k, dup))
+
+    for parts in groups.values():
+        # Emitter prior pi_k (a bird emits no RF): start at 1, then pi_k = n_k / e_k, the track's
+        # whole-life soft count over its expected count, re-estimated association_emitter_iterations times.
+        pi = np.ones(len(keys))
+        for _ in range(int(cfg.association_emitter_iterations) + 1):
+            n_k, e_k, betas = np.zeros(len(keys)), np.zeros(len(keys)), []
+            for dets, di, ki, lik, clutter, exp_k, dup in parts:
+                num = pi[ki] * lik
+                den = clutter.copy()
+                np.add.at(den, di, num)
+                den = den[di]
+                if len(dup[0]):
+                    # A duplicate of track k (same target, two tracks) is not a rival hypothesis: drop it from k's denominator.
+                    np.subtract.at(den, dup[0], num[dup[1]])
+                beta = num / den
+                betas.append(beta)
+                n_k += np.bincount(ki, weights=beta, minlength=len(keys))
+                e_k += exp_k
+            pi = np.where(e_k >= cfg.min_expected, np.clip(n_k / np.maximum(e_k, 1e-9), cfg.association_min_emitter, 1.0), 1.0)
+        for (dets, di, ki, *_), beta in zip(parts, betas):
+            for d_i, k_i, b in zip(di, ki, beta):
+                key, did = keys[k_i], str(dets[d_i].id)
+                if b >= cfg.association_min_beta or key in used.get(did, ()):
+                    out[(key, did)] = float(b)
+    return out

@@ -17,7 +17,9 @@ from droneshield.fusion.evidence import (
     EvidenceBuilder,
     EvidenceConfig,
     asset_entry_time_s,
+    association_weights,
     context_score,
+    evidence_for_tracks,
 )
 
 COV = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
@@ -174,3 +176,79 @@ def test_asset_entry_time_solves_the_straight_line_crossing_of_the_radius():
     assert asset_entry_time_s((150.0, 1000.0, 50.0), (0.0, -20.0, 0.0), site)[0] == float("inf")  # misses
     assert asset_entry_time_s((0.0, 1000.0, 50.0), (0.0, 20.0, 0.0), site)[0] == float("inf")  # leaving
     assert asset_entry_time_s((10.0, 10.0, 50.0), (0.0, 20.0, 0.0), site)[0] == 0.0  # inside
+
+
+# -- soft association (JPDA marginals) -------------------------------------------------------------
+
+def _rf_site(p_detect=0.9):
+    rf = Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=2.0, p_detect=p_detect, max_range_m=3000.0,
+                scan_period_s=1.0)
+    return Site(sensors=(rf,), assets=())
+
+
+def _cov(sigma_pos_m):
+    return tuple(tuple(float(i == j) * (sigma_pos_m**2 if i < 3 else 1.0) for j in range(6)) for i in range(6))
+
+
+def _static(track, pos, t_s=(0.0,), dets=(), sigma_pos_m=5.0):
+    return [TrackState(t, track, "confirmed", tuple(map(float, pos)), (0.0, 0.0, 0.0), _cov(sigma_pos_m),
+                       tuple(dets) if k == len(t_s) - 1 else (), ()) for k, t in enumerate(t_s)]
+
+
+def _bearing_deg(p):
+    return float(np.degrees(np.arctan2(p[0], p[1])) % 360.0)
+
+
+def test_a_bearing_two_tracks_explain_equally_is_shared_half_and_half():
+    # A bird at 400 m and a drone at 1200 m on bearings 0.1 deg apart: a 2 deg RF bearing fits both.
+    bird, drone = (0.0, 400.0, 50.0), (np.sin(np.radians(0.1)) * 1200.0, np.cos(np.radians(0.1)) * 1200.0, 80.0)
+    det = Detection(1.0, "rf1", "b1", confidence=0.9, az_deg=0.05)
+    tracks = _static(1, bird, (0.0, 1.0), ["b1"]) + _static(2, drone, (0.0, 1.0))
+    beta = association_weights(_rf_site(), tracks, [det])
+    # Residuals of 0.05 deg against S^(1/2) ~ 2 deg: the likelihoods differ by < 1 %, the clutter
+    # term (1 false report / 2 pi rad vs a peak of 1 / (sqrt(2 pi) 2 deg) ~ 11 / rad) takes ~1.6 %.
+    assert beta[("1", "b1")] == pytest.approx(0.5, abs=0.02)
+    assert beta[("2", "b1")] == pytest.approx(0.5, abs=0.02)
+    assert beta[("1", "b1")] + beta[("2", "b1")] <= 1.0
+
+
+def test_a_bearing_one_track_explains_far_better_goes_almost_all_to_it():
+    bird = (np.sin(np.radians(10.0)) * 400.0, np.cos(np.radians(10.0)) * 400.0, 50.0)  # 10 deg = 5 sigma off
+    drone = (0.0, 1200.0, 80.0)
+    det = Detection(1.0, "rf1", "b1", confidence=0.9, az_deg=0.0)
+    tracks = _static(1, bird, (0.0, 1.0), ["b1"]) + _static(2, drone, (0.0, 1.0))
+    beta = association_weights(_rf_site(), tracks, [det])
+    # The bird's innovation is >= 5 sigma (its 5 m position sigma adds < 1 deg at 400 m): exp(-12.5) vs 1.
+    assert beta[("1", "b1")] < 1e-3
+    assert beta[("2", "b1")] == pytest.approx(1.0, abs=0.03)
+
+
+def test_duplicate_tracks_of_one_target_are_not_rivals():
+    # Two tracks 2 m apart with 5 m sigmas are one target twice: each keeps the full marginal.
+    det = Detection(1.0, "rf1", "b1", confidence=0.9, az_deg=0.0)
+    tracks = _static(1, (0.0, 800.0, 60.0), (0.0, 1.0), ["b1"]) + _static(2, (2.0, 800.0, 60.0), (0.0, 1.0))
+    beta = association_weights(_rf_site(), tracks, [det])
+    assert beta[("1", "b1")] == pytest.approx(1.0, abs=0.03)
+    assert beta[("2", "b1")] == pytest.approx(1.0, abs=0.03)
+    off = association_weights(_rf_site(), tracks, [det], EvidenceConfig(association_duplicate_gate=0.0))
+    assert off[("1", "b1")] == pytest.approx(0.5, abs=0.02)
+
+
+def test_shared_bearings_halve_the_rf_evidence_of_a_track_on_a_drones_ray():
+    # 10 s of one RF bearing a second, all given by the tracker to the bird track; the drone shares the ray.
+    site = _rf_site(p_detect=1.0)
+    ts = tuple(float(k) for k in range(11))
+    bird, drone = (0.0, 400.0, 50.0), (0.0, 1200.0, 80.0)
+    dets = [Detection(t, "rf1", f"b{k}", confidence=0.9, az_deg=0.0) for k, t in enumerate(ts)]
+    tracks = [TrackState(t, 1, "confirmed", bird, (0.0, 0.0, 0.0), _cov(5.0), (f"b{k}",), ()) for k, t in enumerate(ts)]
+    tracks += _static(2, drone, ts)
+    hard = evidence_for_tracks(site, tracks, dets, EvidenceConfig(soft_association=()))
+    soft = evidence_for_tracks(site, tracks, dets)
+    last_bird = lambda evs: [e for e in evs if e.track == 1][-1]
+    assert last_bird(hard).rf == pytest.approx(0.9)  # 11 received >= 10 expected
+    # Soft: each bearing counts ~0.49 for the bird -> n ~ 5.4 of 10 expected, R ~ 0.9 * 0.54.
+    n_soft = last_bird(soft).counts["rf"][0]
+    assert n_soft == pytest.approx(11 * 0.49, abs=0.3)
+    assert last_bird(soft).rf == pytest.approx(0.9 * n_soft / 10.0, rel=1e-3)  # counts are rounded to 1e-3
+    # The drone track, given nothing by the tracker, collects the other half.
+    assert [e for e in soft if e.track == 2][-1].rf == pytest.approx(last_bird(soft).rf, abs=0.03)
