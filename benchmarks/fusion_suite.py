@@ -260,7 +260,11 @@ def main(argv=None) -> int:
             parts.append(make_trackset(rows, labels, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
         from droneshield.fusion.assess import assess_tracks
 
-        o_rows = assess_tracks(site, oracle_association(tracks, res.detections, labels), res.detections)
+        from droneshield.fusion.evidence import EvidenceConfig
+
+        # The oracle's detections are the truth object's: no soft (JPDA) re-association of them.
+        o_rows = assess_tracks(site, oracle_association(tracks, res.detections, labels), res.detections,
+                               evidence_config=EvidenceConfig(soft_association=()))
         tsets["detection@oracle"].append(make_trackset(o_rows, labels, "detection"))
         max_flap = max(max_flap, max_changes_in_window(events))
         kinds = defaultdict(int)
