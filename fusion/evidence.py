@@ -8,7 +8,10 @@ Nothing here reads ground truth.
 Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
 
 * ``n_m``: distinct detections of modality m that the tracker associated with
-  the track during the window ``[t - window_s, t]``;
+  the track during the window ``[t - window_s, t]``; for RF and acoustic
+  bearings (``soft_association``) instead the sum over all detections of the
+  window of their JPDA association probability to this track
+  (:func:`association_weights`; :class:`EvidenceBuilder` explains how it is used);
 * ``e_m``: detections *expected* from the sensors of that type that covered the
   track: :math:`e_m = \\sum_s P_{d,s} \\, \\tau_s / T_{scan,s}`, with
   :math:`\\tau_s` the time (s) the track spent inside sensor s's coverage
