@@ -215,6 +215,15 @@ def _assign(D: np.ndarray, c: float):
     return linear_sum_assignment(cost)
 
 
+def _distance_matrix(truth_xyz, est_xyz, distances=None) -> np.ndarray:
+    """(n, m) Euclidean distances (m) between truth and estimate positions, unless given."""
+    if distances is not None:
+        return np.asarray(distances, float)
+    X = np.asarray(truth_xyz, float).reshape(-1, 3)
+    Y = np.asarray(est_xyz, float).reshape(-1, 3)
+    return np.linalg.norm(X[:, None, :] - Y[None, :, :], axis=-1)
+
+
 def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | None = None) -> GospaTerms:
     """GOSPA (p = 2, alpha = 2) between truth positions (n, 3) and estimates (m, 3), ENU m.
 
@@ -222,12 +231,7 @@ def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | No
     (the evaluator passes distances to truth at each track's own time).
     """
     c = float(cutoff_m)
-    if distances is None:
-        X = np.asarray(truth_xyz, float).reshape(-1, 3)
-        Y = np.asarray(est_xyz, float).reshape(-1, 3)
-        D = np.linalg.norm(X[:, None, :] - Y[None, :, :], axis=-1)
-    else:
-        D = np.asarray(distances, float)
+    D = _distance_matrix(truth_xyz, est_xyz, distances)
     n, m = D.shape
     pairs: list[tuple[int, int]] = []
     loc = 0.0
@@ -246,12 +250,7 @@ def gospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | No
 def ospa(truth_xyz, est_xyz, cutoff_m: float = 50.0, distances: np.ndarray | None = None) -> float:
     """OSPA of order 2 (m) between truth (n, 3) and estimates (m, 3), ENU m; 0 when both are empty."""
     c = float(cutoff_m)
-    if distances is None:
-        X = np.asarray(truth_xyz, float).reshape(-1, 3)
-        Y = np.asarray(est_xyz, float).reshape(-1, 3)
-        D = np.linalg.norm(X[:, None, :] - Y[None, :, :], axis=-1)
-    else:
-        D = np.asarray(distances, float)
+    D = _distance_matrix(truth_xyz, est_xyz, distances)
     n, m = D.shape
     if n == 0 and m == 0:
         return 0.0

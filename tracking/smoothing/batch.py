@@ -598,21 +598,9 @@ def smooth_track(
             if ok and len(h_grid) > 1:
                 sweep([(h, best[1][1]) for h in h_grid])
     _, (scale, vscale), problem, graph, result = best
-    issues = list(graph.issues)
-    if result.stop == "time_limit":
-        issues.append(SmoothingIssue(f"time limit {time_limit_s:g} s reached after {result.iterations} iterations; "
-                                     "best estimate so far kept", track))
-    try:
-        P = problem.marginals(result.x, graph.state_vars)
-        ok = np.all(np.isfinite(P)) and np.all(np.linalg.eigvalsh(0.5 * (P + np.swapaxes(P, 1, 2))) > 0)
-        if not ok:
-            raise ValueError("marginal covariances are not positive definite")
-    except ValueError as exc:
-        issues.append(SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track))
+    rows, issues = _finish(track, problem, graph, result, time_limit_s, snaps)
+    if rows is None:
         return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
-    X = problem.value(result.x, graph.state_vars)
-    var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
-    rows = _rows(graph, X, P, var_pos)
     if scale is not None:
         add = {"q_scale": float(scale)}
         if vscale is not None:
