@@ -442,8 +442,22 @@ def simulate(scenario: Scenario, seed: int | None = None) -> SimResult:
         f = dict(r.fields)
         detections.append(Detection(t=round(t, 6), sensor=site.sensors[j].id, id=i, extra={"truth_id": r.truth_id},
                                     **f))
-    return SimResult(site=site, detections=detections, trajectories=traj, object_ids=list(ids),
-                     object_meta=meta)
+    return SimResult(site=_site_with_environment(site, scenario.environment), detections=detections,
+                     trajectories=traj, object_ids=list(ids), object_meta=meta)
+
+
+def _site_with_environment(site: Site, env) -> Site:
+    """The site as an operator knows it: ``extra["environment"]`` gets the scenario's time of day,
+    weather and acoustic noise (operating conditions, not truth), unless the site already states them.
+
+    Downstream layers read night from it (``fusion.evidence.site_is_night``); wind is left out.
+    """
+    extra = dict(site.extra or {})
+    if "environment" in extra or "time_of_day" in extra or "time_of_day_h" in extra:
+        return site
+    extra["environment"] = {"time_of_day": env.time_of_day, "weather": env.weather,
+                            "acoustic_noise": env.acoustic_noise}
+    return replace(site, extra=extra)
 
 
 def _iter_truth_rows(traj: Trajectories, meta: list[dict]) -> Iterator[TruthState]:

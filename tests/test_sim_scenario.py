@@ -173,3 +173,20 @@ def test_site_errors_inside_a_scenario_name_the_sensor_field(tmp_path):
     msg = str(err.value)
     assert "site.sensors[0].sigma_az_deg" in msg and "site.sensors[0].p_detect" in msg
     assert "site.sensors[1].position" in msg and "duplicate id 'rf1'" in msg
+
+
+def test_simulated_site_states_its_operating_conditions_so_fusion_knows_night():
+    from dataclasses import replace
+
+    from droneshield.fusion.evidence import site_is_night
+
+    sc = load_scenario("passive-only").with_duration(2.0)
+    res = simulate(sc, seed=1)
+    env = res.site.extra["environment"]
+    assert env == {"time_of_day": sc.environment.time_of_day, "weather": sc.environment.weather,
+                   "acoustic_noise": sc.environment.acoustic_noise}
+    assert site_is_night(res.site, 0.0) is (sc.environment.time_of_day == "night")
+    # It survives site.json, and a site that already states its conditions keeps them.
+    assert formats.site_from_dict(formats.site_to_dict(res.site)).extra["environment"] == env
+    told = replace(sc, site=replace(sc.site, extra={"time_of_day_h": 14.0}))
+    assert simulate(told, seed=1).site.extra == {"time_of_day_h": 14.0}
