@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.special import ndtr
 from droneshield.core.types import Detection, Site, TrackState
 from droneshield.tracking.measurements import DRONE_SIZE_M, measurement_for
 
@@ -127,6 +128,7 @@ class EvidenceConfig:
     association_min_beta: float = 1e-3  # smaller marginals are dropped (unless the tracker made the pair)
     association_emitter_iterations: int = 0  # > 0: re-estimate the emitter prior pi_k (measured: no gain)
     association_min_emitter: float = 0.05
+    association_coverage: bool = True  # weight each track's likelihood by its P_D fraction at its position
     association_duplicate_gate: float = 11.34  # chi-square 3 dof 99 %: closer tracks are duplicates, not rivals
 
     def __post_init__(self):
@@ -276,6 +278,28 @@ def _detect_weight(sensor, pos: np.ndarray, config: EvidenceConfig, camera=None)
         r50 = float(sensor.extra.get("r50_m", 0.5 * sensor.max_range_m))
         with np.errstate(over="ignore"):
             w *= 1.0 / (1.0 + np.exp((rng_m - r50) / (0.1 * r50)))
+    return w
+
+
+def _detect_weight_uncertain(sensor, pos: np.ndarray, P_pos: np.ndarray, config: EvidenceConfig, camera=None) -> np.ndarray:
+    """Probability (m,) that a target at ENU ``pos`` (m, 3) with position covariance ``P_pos``
+    (m, 3, 3) m^2 lies where the sensor can report it at all.
+
+    With the range r ~ N(r_hat, sigma_r^2), sigma_r^2 = u^T P u (u the unit line of sight):
+    Phi((max_range_m - r_hat) / sigma_r); a camera also needs the point estimate inside its
+    image. Only these hard limits: the acoustic fall-off of :func:`_detect_weight` is an
+    expectation model whose 50 % range depends on ambient noise the site may not state, so it
+    is not used to rule a source out.
+    """
+    rel = pos - sensor.position_array
+    rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+    u = rel / np.maximum(rng_m, 1e-9)[:, None]
+    sig = np.sqrt(np.maximum(np.einsum("mi,mij,mj->m", u, P_pos, u), 1e-12))
+    w = ndtr((sensor.max_range_m - rng_m) / sig)
+    if sensor.type == "camera" and sensor.intrinsics is not None and sensor.orientation is not None:
+        cam = camera if camera is not None else sensor.camera_model()
+        uv, in_front = cam.project(pos)
+        w = w * (in_front & cam.in_image(np.where(np.isfinite(uv), uv, -1.0)))
     return w
 
 
@@ -687,6 +711,7 @@ def association_weights(
     for sid, dets in by_sensor.items():
         sen = sensors[sid]
         model, z = measurement_for(sen, dets)
+        cam = sen.camera_model() if sen.type == "camera" and sen.intrinsics is not None and sen.orientation is not None else None
         td = np.array([float(d.t) for d in dets])
         # Every (detection, alive track) pair: the track's snapshot nearest before t_d (else after).
         pd_idx, pk_idx, px, pP, pdt = [], [], [], [], []
@@ -723,6 +748,10 @@ def association_weights(
         top = np.full(len(dets), log_c)
         np.maximum.at(top, di, loglik)
         lik = np.exp(loglik - top[di])
+        if cfg.association_coverage:
+            # State-dependent P_D: a track outside the sensor's coverage (beyond its range, an
+            # acoustic array's fall-off, a camera's image) cannot have produced the report.
+            lik = lik * _detect_weight_uncertain(sen, xp[:, 0:3], Pp[:, 0:3, 0:3], cfg, camera=cam)
         dup = _duplicate_pairs(di, lik, xp, Pp, cfg.association_duplicate_gate)
         # Detections expected from each track over its life in this sensor's range (emitter rate).
         exp_k = np.zeros(len(keys))

@@ -3,6 +3,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 from droneshield.core.types import (
     Asset,
     Detection,
@@ -221,6 +222,30 @@ def test_a_bearing_one_track_explains_far_better_goes_almost_all_to_it():
     # The bird's innovation is >= 5 sigma (its 5 m position sigma adds < 1 deg at 400 m): exp(-12.5) vs 1.
     assert beta[("1", "b1")] < 1e-3
     assert beta[("2", "b1")] == pytest.approx(1.0, abs=0.03)
+
+
+def test_a_track_beyond_the_sensors_range_takes_no_share_of_its_bearing():
+    # Same ray as the half-and-half case, but rf1 reaches 1000 m: the drone at 1200 m (5 m sigma)
+    # cannot have produced the bearing (P_D(x) = Phi((1000 - 1200) / 5) ~ 0), so the bird keeps it.
+    rf = Sensor("rf1", "rf", (0.0, 0.0, 0.0), sigma_az_deg=2.0, p_detect=0.9, max_range_m=1000.0, scan_period_s=1.0)
+    site = Site(sensors=(rf,), assets=())
+    bird, drone = (0.0, 400.0, 50.0), (np.sin(np.radians(0.1)) * 1200.0, np.cos(np.radians(0.1)) * 1200.0, 80.0)
+    det = Detection(1.0, "rf1", "b1", confidence=0.9, az_deg=0.05)
+    tracks = _static(1, bird, (0.0, 1.0), ["b1"]) + _static(2, drone, (0.0, 1.0))
+    beta = association_weights(site, tracks, [det])
+    assert beta.get(("2", "b1"), 0.0) < 1e-3
+    assert beta[("1", "b1")] == pytest.approx(1.0, abs=0.03)
+    # A 150 m sigma straddles the limit: P_D(x) = Phi(-200 / 150) = 0.091 scales track 2's
+    # likelihood ratio r against the bird's (beta_2 = r / (1 + r) without the coverage term).
+    vague = _static(1, bird, (0.0, 1.0), ["b1"]) + _static(2, drone, (0.0, 1.0), sigma_pos_m=150.0)
+    b_off = association_weights(site, vague, [det], EvidenceConfig(association_coverage=False))[("2", "b1")]
+    r = b_off / (1.0 - b_off)
+    pd = float(norm.cdf(-200.0 / 150.0))
+    b_on = association_weights(site, vague, [det])[("2", "b1")]
+    assert b_on == pytest.approx(pd * r / (1.0 + pd * r), rel=0.1)
+    # The old behaviour (no coverage term) shares it half and half.
+    off = association_weights(site, tracks, [det], EvidenceConfig(association_coverage=False))
+    assert off[("2", "b1")] == pytest.approx(0.5, abs=0.02)
 
 
 def test_duplicate_tracks_of_one_target_are_not_rivals():
