@@ -408,3 +408,35 @@ def test_bearings_crossing_in_radar_coverage_confirm_only_with_a_radar_report_th
 
     assert confirmed_near_drone(bearings + filler) == []
     assert confirmed_near_drone(bearings + filler + echoes)
+
+
+def test_imm_gate_takes_a_manoeuvre_that_only_the_high_noise_mode_explains():
+    # Two CV modes (q 0.01 and 50 m^2/s^3) with identical rows of the mode transition
+    # matrix: every prediction has mode probabilities (0.9, 0.1) and both modes start
+    # from the same mixed state, so with ADS-B's linear position measurement (R = 1 m^2 I)
+    # the moment-matched predicted covariance is P = P_1 + 0.1 (Q_2 - Q_1) and mode 2's is
+    # P_2 = P + 0.9 (Q_2 - Q_1), Q_j = q_j dt^3 / 3 I in position.
+    from droneshield.core.types import Sensor
+
+    q1, q2, dt = 0.01, 50.0, 1.0
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=1.0, p_detect=1.0, max_range_m=5000.0),))
+    motion = {"name": "imm", "modes": [{"name": "cv", "q_mps2": q1}, {"name": "cv", "q_mps2": q2}],
+              "matrix": [[0.9, 0.1], [0.9, 0.1]]}
+    tracker = Tracker(site, motion=motion)
+    p0, v = np.array([100.0, 200.0, 50.0]), np.array([5.0, 0.0, 0.0])
+    for k in range(10):
+        tracker.process([Detection(t=float(k), sensor="ads", id=f"d{k}", position=tuple(p0 + v * k))])
+    (pred,) = tracker.tracks("confirmed", t_s=10.0)
+    P = pred.covariance_array[:3, :3]
+    dQ = (q2 - q1) * dt**3 / 3.0 * np.eye(3)
+    S_moment, S_mode2 = P + np.eye(3), P + 0.9 * dQ + np.eye(3)
+    gate = chi2.ppf(0.999, 3)
+    # A 2.5-sigma deviation of mode 2 along east (NIS 6.25 under mode 2) ...
+    e = np.array([1.0, 0.0, 0.0])
+    y = e * 2.5 / np.sqrt(e @ np.linalg.solve(S_mode2, e))
+    assert y @ np.linalg.solve(S_mode2, y) < gate
+    assert y @ np.linalg.solve(S_moment, y) > gate  # ... is far outside the moment-matched gate
+    z = np.asarray(pred.position) + y
+    snaps = tracker.process([Detection(t=10.0, sensor="ads", id="jink", position=tuple(z))])
+    assert [s.detections for s in snaps if s.status == "confirmed"] == [("jink",)]
+    assert tracker.n_tracks == 1  # the report updated the track; it did not start another

@@ -154,6 +154,22 @@ class _Estimator:
             return self.filter.innovation(meas, cols["x"], cols["P"], z)
         return self.imm.innovation(meas, self._imm_state(cols), z)
 
+    def mode_innovations(self, cols, meas, z):
+        """Mode-matched innovations ``y`` (n, M, dim), ``S`` (n, M, dim, dim) and the log
+        predicted mode probabilities (n, M) of rows ``cols`` against ``z`` (n, dim); M = 1
+        without an IMM. ``meas`` has one row per track (or a single row for all)."""
+        if self.imm is None:
+            y, S = self.filter.innovation(meas, cols["x"], cols["P"], z)
+            return y[:, None], S[:, None], np.zeros((len(y), 1))
+        x, P = cols["x"], cols["P"]
+        n, M, d = x.shape
+        z = np.asarray(z, float)
+        rows = meas if getattr(meas, "n_rows", 1) == 1 else meas.take(np.repeat(np.arange(n), M))
+        y, S = self.filter.innovation(rows, x.reshape(n * M, d), P.reshape(n * M, d, d), np.repeat(z, M, axis=0))
+        dim = y.shape[-1]
+        logc = np.log(np.maximum(cols["mu"], 1e-300))
+        return y.reshape(n, M, dim), S.reshape(n, M, dim, dim), logc
+
     def update(self, cols, meas, z):
         """Updated columns and the log-likelihood (n,) of each row's measurement."""
         if self.imm is None:
@@ -685,11 +701,14 @@ class Tracker:
         rdiag = np.diagonal(R_all, axis1=1, axis2=2)
         scale = np.sqrt(rdiag.max(axis=0))
         if cfg.spatial_gate:
-            _, S0 = self._est.innovation(pred, meas0, zhat)
+            # The ball must hold every mode's gate ellipse (see below): each mode's own
+            # predicted measurement is offset from the combined one by y0.
+            y0, S0, _ = self._est.mode_innovations(pred, meas0, zhat)
             R0 = np.diagonal(np.asarray(meas0.R(), float).reshape(-1, dim, dim)[0])
-            sdiag = np.diagonal(S0, axis1=1, axis2=2) + (rdiag.max(axis=0) - R0)[None]
-            radius = np.sqrt(gamma * np.max(sdiag / scale**2, axis=1)) * 1.0001
-            radius = np.where(finite, radius, 0.0)
+            sdiag = np.diagonal(S0, axis1=-2, axis2=-1) + (rdiag.max(axis=0) - R0)
+            off = np.linalg.norm(np.where(np.isfinite(y0), y0, 0.0) / scale, axis=-1)
+            radius = np.max(off + np.sqrt(gamma * np.max(sdiag / scale**2, axis=-1)), axis=1) * 1.0001
+            radius = np.where(finite & np.isfinite(radius), radius, 0.0)
             angle_dims = np.flatnonzero(getattr(meas_all, "angle_mask", np.zeros(dim, bool)))
             zq = np.where(finite[:, None], zhat, 1e12)
             pt, pdet = coarse_gate_pairs(zq, radius, z_all, scale, angle_dims)
@@ -700,13 +719,24 @@ class Tracker:
             e = np.zeros(0)
             return pt, pdet, e, e.copy(), covered
         rows = {k: v[pt] for k, v in pred.items()}
-        y, S = self._est.innovation(rows, meas_all.take(pdet), z_all[pdet])
+        # An IMM's predicted measurement density is the mixture sum_j c_j N(y_j; 0, S_j),
+        # not the Gaussian of its first two moments: a manoeuvre that only the
+        # high-noise mode explains lies in that mode's tail-heavy component but outside
+        # the moment-matched ellipse (whose weight on that mode is c_j). So a pair is
+        # gated if it lies inside any mode's chi-square gate (the mixture mass outside
+        # this union is at most 1 - gate_probability), and its log-likelihood is the
+        # mixture's, as in the IMM update. Without an IMM, M = 1 and this is the usual gate.
+        y, S, logc = self._est.mode_innovations(rows, meas_all.take(pdet), z_all[pdet])
         L = np.linalg.cholesky(S)
         w = np.linalg.solve(L, y[..., None])[..., 0]
-        nis = np.einsum("ni,ni->n", w, w)
-        logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(1)
-        ll = -0.5 * (nis + logdet + dim * np.log(2.0 * np.pi))
-        ok = np.isfinite(nis) & (nis <= gamma)
+        nis_m = np.einsum("nmi,nmi->nm", w, w)
+        logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
+        ll_m = -0.5 * (nis_m + logdet + dim * np.log(2.0 * np.pi)) + logc
+        top = np.max(np.where(np.isfinite(ll_m), ll_m, -np.inf), axis=1, keepdims=True)
+        top = np.where(np.isfinite(top), top, 0.0)
+        ll = top[:, 0] + np.log(np.sum(np.exp(ll_m - top), axis=1))
+        nis = np.min(np.where(np.isfinite(nis_m), nis_m, np.inf), axis=1)
+        ok = np.isfinite(nis) & (nis <= gamma) & np.isfinite(ll)
         return pt[ok], pdet[ok], ll[ok], nis[ok], covered
 
     def _mixture_update(self, pred, new_cols, at, aw, gain, hit_gain, updated):
