@@ -141,6 +141,22 @@ def test_mode_transition_matrix_is_row_stochastic_and_follows_sojourn_times():
     assert ms.mode_names == ("cruise", "turn_left", "turn_right", "hover", "manoeuvre")
 
 
+def test_stationary_mode_probabilities_are_proportional_to_the_mean_sojourn_times():
+    # Balance of the chain pi_ii = exp(-dt/T_i), pi_ij = (1 - pi_ii)/(M - 1): the flow out of
+    # mode i, mu_i (1 - pi_ii), is the same for every mode, so mu_i ~ 1 / (1 - pi_ii),
+    # which tends to T_i / dt: between detections a drone is a priori in each flight
+    # phase for the fraction of time that phase lasts (cruise 20 s of the 41 s total).
+    ms = default_mode_set()
+    T = np.array(ms.sojourn_s)
+    for dt, expected in ((1.0, 1.0 / -np.expm1(-1.0 / T)), (1e-4, T)):
+        Pi = ms.transition_matrix(np.array([dt]))[0]
+        w, V = np.linalg.eig(Pi.T)
+        mu = np.real(V[:, np.argmin(np.abs(w - 1.0))])
+        mu = mu / mu.sum()
+        np.testing.assert_allclose(mu, expected / expected.sum(), rtol=1e-3)
+    assert ms.mode_names[int(np.argmax(T))] == "cruise"
+
+
 def test_models_are_built_by_name_from_config_and_bad_configs_say_why():
     assert isinstance(motion_model_from_config("cv"), ConstantVelocity)
     assert motion_model_from_config({"name": "cv", "q_mps2": 3.0}).q_mps2 == 3.0

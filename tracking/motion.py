@@ -447,11 +447,18 @@ def default_mode_set(
     hover_tau_s: float = 2.0,
     q_hover_mps2: float = 0.2,
     q_manoeuvre_mps2: float = 20.0,
-    sojourn_s: Sequence[float] = (8.0, 4.0, 4.0, 6.0, 3.0),
+    sojourn_s: Sequence[float] = (20.0, 4.0, 4.0, 10.0, 3.0),
 ) -> ModeSet:
     """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
 
     Spectral densities in m^2/s^3, turn rate in deg/s, sojourn times in s.
+    The sojourn times are the mean durations of each flight phase: drones fly
+    legs of tens of seconds between waypoints (cruise, 20 s) and hold station
+    for long spells (hover, 10 s), while turns and sprints/dives last seconds.
+    They set the prior weight of each mode between detections (the chain's
+    stationary probabilities are proportional to them), so a short cruise
+    sojourn keeps a steady drone's prediction weighted towards the high-noise
+    modes and its covariance wider than its motion.
     """
     return ModeSet(
         models=(
