@@ -440,3 +440,25 @@ def test_imm_gate_takes_a_manoeuvre_that_only_the_high_noise_mode_explains():
     snaps = tracker.process([Detection(t=10.0, sensor="ads", id="jink", position=tuple(z))])
     assert [s.detections for s in snaps if s.status == "confirmed"] == [("jink",)]
     assert tracker.n_tracks == 1  # the report updated the track; it did not start another
+
+
+def test_report_coasting_reports_a_missed_track_as_its_prediction_to_the_scan_time():
+    site = Site(sensors=(radar(pd=1.0),))
+    a = [d for d in simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 12.0, offsets=[0.0], seed=1) if d.t != 8.0]
+    b = simulate(site, [((-900.0, -400.0, 80.0), (0.0, 4.0, 0.0))], 12.0, offsets=[0.0], seed=2)
+    runs = {}
+    for coast in (False, True):
+        tracker = Tracker(site, report_coasting=coast)
+        runs[coast] = {batch[0].t: tracker.process(batch) for batch in by_time(sorted(a + b, key=lambda d: d.t))}
+    near = lambda snaps: [s for s in snaps if s.position[0] > 0]  # noqa: E731 (target a's snapshots)
+    assert near(runs[False][8.0]) == []  # by default only detections update and report a track
+    (coasted,) = near(runs[True][8.0])
+    (before,) = near(runs[True][7.0])
+    assert coasted.t == 8.0 and coasted.detections == () and coasted.track == before.track
+    # The prediction of a constant-velocity target: about one second of 5 m/s further east,
+    # with a covariance grown by the process noise (P' = F P F^T + Q is larger in position).
+    assert abs(coasted.position[0] - before.position[0] - 5.0) < 3.0
+    assert np.trace(coasted.covariance_array[:3, :3]) > np.trace(before.covariance_array[:3, :3])
+    # ... and the track carries on with the next detection under the same id.
+    (after,) = near(runs[True][9.0])
+    assert after.track == before.track and after.detections != ()

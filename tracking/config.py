@@ -129,7 +129,10 @@ class TrackerConfig:
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
     their summed covariances (candidates within ``merge_radius_m``) are one
-    target and the younger is dropped (0 disables).
+    target and the younger is dropped (0 disables); ``report_coasting``: a
+    confirmed track that a scan covered but did not detect is reported too, as
+    its prediction to the scan time (no detections), not only tracks updated
+    by a detection.
     """
 
     motion: Any = "imm"
@@ -151,6 +154,7 @@ class TrackerConfig:
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
     merge_radius_m: float = 50.0
+    report_coasting: bool = False
 
     def __post_init__(self):
         for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):

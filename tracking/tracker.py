@@ -564,6 +564,7 @@ class Tracker:
         t = scan.t
         self._scan_t = t
         self._used_ids: dict[int, list] = {}
+        self._coasted = None
         sensor = self._sensors[scan.sensor]
         self._last_scan_t[self._sensor_index[sensor.id]] = max(self._last_scan_t[self._sensor_index[sensor.id]], t)
         emit = scan.new and self._emit is not None
@@ -662,6 +663,8 @@ class Tracker:
             self._used_ids = {}
             for i, j in zip(at.tolist(), ad.tolist()):
                 self._used_ids.setdefault(i, []).append(dets[j])
+            # Missed opportunities: reported (report_coasting) as the prediction to the scan time.
+            self._coasted = (opp & ~hit, pred)
             self._prune_groups()
             self._confirm_and_delete(t, emit, scan)
         # Initiation from what no track took (and no confirmed track gated).
@@ -821,6 +824,17 @@ class Tracker:
         upd = np.flatnonzero(conf & ~kill & (c["t_hit"] == t))
         if emit and len(upd):
             self._emit.extend(self._snapshots(c, upd, self._used_ids))
+        # ... and of confirmed tracks this scan covered but did not detect: a miss is an
+        # update too (the track's score fell by ln(1 - P_D)); the snapshot is the
+        # prediction to the scan time, with its grown covariance and no detections, so a
+        # consumer sees the track at every opportunity rather than a stale last fix.
+        missed, pred = self._coasted or (None, None)
+        if emit and self.config.report_coasting and missed is not None and len(missed) == len(c["id"]):
+            cst = np.flatnonzero(conf & ~kill & missed & (c["t_hit"] != t))
+            if len(cst):
+                cols = {**c, **pred, "t": np.full(len(c["id"]), t)}
+                self._emit.extend(self._snapshots(cols, cst, None))
+        self._coasted = None
         self._remove(drop | kill | (c["status"] == DELETED), kill | (drop & conf), t, emit)
 
     def _localised(self, c) -> np.ndarray:
