@@ -103,3 +103,26 @@ def test_acoustic_bearings_are_triangulated_at_emission_time():
     inst = [Detection(t=0.0, sensor=d.sensor, id=d.id, az_deg=d.az_deg, el_deg=d.el_deg) for d in dets]
     x_nodelay, _, _, _ = triangulate(flat, inst, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
     assert np.linalg.norm(x_nodelay[:3] - p) > 30.0
+
+
+def test_radar_start_has_a_drones_vertical_velocity_prior():
+    # Drones climb and descend at a few m/s (a 12 m/s terminal dive is 2.4 sigma), far
+    # less than they fly horizontally: a single-point start gets sigma 20 m/s per
+    # horizontal axis and 5 m/s vertically (init.velocity_sigma_vertical_mps).
+    site = Site(sensors=(radar(pd=1.0),))
+    p0, v = np.array([300.0, 200.0, 60.0]), np.array([4.0, -3.0, 0.0])
+    rng = np.random.default_rng(0)
+    dets = [Detection(t=float(t), sensor="r1", id=f"d{t}", **observe(site.sensors[0], p0 + v * t, v, float(t), rng, noise=False))
+            for t in (0, 1)]
+    scores = {}
+    for sv in (5.0, 20.0):
+        tracker = Tracker(site, init={"velocity_sigma_vertical_mps": sv})
+        tracker.process(dets[:1])
+        (new,) = tracker.tracks("tentative")
+        np.testing.assert_allclose(np.diag(new.covariance_array)[3:], [400.0, 400.0, sv**2], rtol=1e-9)
+        tracker.process(dets[1:])
+        (trk,) = tracker.tracks("all")
+        scores[sv] = trk.extra["score"]
+    # A level flight's second report: the same innovation in elevation (zero, noise-free)
+    # under a narrower predicted elevation spread is more likely, so the score is higher.
+    assert scores[5.0] > scores[20.0]

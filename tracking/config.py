@@ -91,6 +91,8 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "height_sigma_m": 150.0,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
+    # ... and of its vertical component (m/s; None: velocity_sigma_mps) for single-point starts.
+    "velocity_sigma_vertical_mps": 5.0,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # A sensor with no report for this long no longer counts as covering a candidate

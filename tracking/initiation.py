@@ -8,7 +8,9 @@ How a new track starts, by what sees it:
 
 * **Radar** (az/el/range) and **ADS-B** (position): one detection gives a
   position with a covariance (the Jacobian of the polar-to-ENU map for radar);
-  the velocity prior is wide (``velocity_sigma_mps`` per axis).
+  the velocity prior is wide (``velocity_sigma_mps`` per horizontal axis,
+  ``velocity_sigma_vertical_mps`` vertically: drones climb and descend at a
+  few m/s).
 * **Passive bearings** (RF azimuth-only, acoustic az/el, camera bbox centre):
   unassociated bearings wait up to ``window_s`` for partners from other
   sensors. When a scan brings new ones:
@@ -126,17 +128,20 @@ def bearing_of(sensor: Sensor, det: Detection):
     return az, np.radians(float(det.el_deg)), sa, np.radians(float(se if se is not None else 2.0))
 
 
-def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, origin=None):
+def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, origin=None,
+                 velocity_sigma_vertical_mps: float | None = None):
     """Position and 6x6 covariance from one radar (az/el/range) or ADS-B detection.
 
     Radar: :math:`p = s + r\\,[\\sin a\\cos e, \\cos a\\cos e, \\sin e]`, covariance
     :math:`J\\,\\mathrm{diag}(\\sigma_r^2, \\sigma_a^2, \\sigma_e^2)\\,J^T` with
     :math:`J = \\partial p / \\partial(r, a, e)`. ADS-B: the reported ENU position
     (or lat/lon/alt converted about the site origin) with ``sigma_pos_m``.
-    Velocity: zero mean, ``velocity_sigma_mps`` per axis. Returns (x (6,), P (6, 6)).
+    Velocity: zero mean, ``velocity_sigma_mps`` per horizontal axis and
+    ``velocity_sigma_vertical_mps`` (default the same) on the up axis. Returns (x (6,), P (6, 6)).
     """
     P = np.zeros((6, 6))
-    P[3:, 3:] = np.eye(3) * velocity_sigma_mps**2
+    sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else velocity_sigma_vertical_mps
+    P[3:, 3:] = np.diag([velocity_sigma_mps**2, velocity_sigma_mps**2, float(sv) ** 2])
     x = np.zeros(6)
     if sensor.type == "radar":
         a, e, r = np.radians(float(det.az_deg)), np.radians(float(det.el_deg or 0.0)), float(det.range_m)
@@ -341,7 +346,7 @@ class AutoInitiator:
         for det in detections:
             s = self._sensors[self._index[det.sensor]]
             if s.type in ("radar", "adsb"):
-                x, P = single_point(s, det, p["velocity_sigma_mps"], self.site.origin)
+                x, P = single_point(s, det, p["velocity_sigma_mps"], self.site.origin, p["velocity_sigma_vertical_mps"])
                 out.append(NewTrack(float(det.t), x, P, (det,)))
                 self.stats["single_point"] += 1
             elif s.type in PASSIVE_TYPES:
