@@ -441,7 +441,7 @@ class ModeSet:
 
 
 def default_mode_set(
-    q_cruise_mps2: float = 0.5,
+    q_cruise_mps2: float = 0.1,
     turn_rate_dps: float = 15.0,
     q_turn_mps2: float = 1.0,
     hover_tau_s: float = 2.0,
@@ -452,6 +452,9 @@ def default_mode_set(
     """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
 
     Spectral densities in m^2/s^3, turn rate in deg/s, sojourn times in s.
+    Cruise is the quiet phase between manoeuvres (which the other modes
+    cover): an autopilot holding course against gusts, whose velocity wanders
+    by tenths of m/s per second (q = 0.1: 0.3 m/s per square-root second).
     The sojourn times are the mean durations of each flight phase: drones fly
     legs of tens of seconds between waypoints (cruise, 20 s) and hold station
     for long spells (hover, 10 s), while turns and sprints/dives last seconds.
