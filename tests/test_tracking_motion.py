@@ -155,6 +155,10 @@ def test_stationary_mode_probabilities_are_proportional_to_the_mean_sojourn_time
         mu = mu / mu.sum()
         np.testing.assert_allclose(mu, expected / expected.sum(), rtol=1e-3)
     assert ms.mode_names[int(np.argmax(T))] == "cruise"
+    # A target first seen at a random moment starts the IMM with these probabilities.
+    np.testing.assert_allclose(ms.initial_mu(), T / T.sum(), rtol=1e-12)
+    fixed = ModeSet((ConstantVelocity(), NearHover()), matrix=((0.9, 0.1), (0.2, 0.8)))
+    np.testing.assert_allclose(fixed.initial_mu(), [2.0 / 3.0, 1.0 / 3.0], rtol=1e-12)  # 0.1 mu_1 = 0.2 mu_2
 
 
 def test_models_are_built_by_name_from_config_and_bad_configs_say_why():

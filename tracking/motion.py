@@ -419,11 +419,23 @@ class ModeSet:
         return len(self.models)
 
     def initial_mu(self) -> np.ndarray:
-        """Prior mode probabilities (M,): the given ones, else uniform."""
+        """Prior mode probabilities (M,): the given ones, else the chain's stationary distribution.
+
+        A target first detected at a random moment is in each mode with the
+        long-run fraction of time the chain spends there: for the sojourn law
+        (flow out of mode i at rate 1/T_i, spread evenly) that is
+        :math:`\\mu_i = T_i / \\sum_k T_k`; for a fixed ``matrix`` its left
+        eigenvector of eigenvalue 1.
+        """
         M = self.n_modes
-        if self.initial_probabilities is None:
-            return np.full(M, 1.0 / M)
-        return np.asarray(self.initial_probabilities, dtype=float)
+        if self.initial_probabilities is not None:
+            return np.asarray(self.initial_probabilities, dtype=float)
+        if self.matrix is None:
+            T = np.asarray(self.sojourn_s, dtype=float)
+            return T / T.sum()
+        w, V = np.linalg.eig(np.asarray(self.matrix, dtype=float).T)
+        mu = np.abs(np.real(V[:, np.argmin(np.abs(w - 1.0))]))
+        return mu / mu.sum() if mu.sum() > 0 else np.full(M, 1.0 / M)
 
     def transition_matrix(self, dt_s) -> np.ndarray:
         """Mode transition matrices (n, M, M), rows: from-mode, columns: to-mode."""
