@@ -85,7 +85,8 @@ def test_gating_rejects_a_far_detection():
     # 200 m off in range: ~66 sigma of the 3 m radar range noise, far outside the 99.9% gate.
     far = Detection(t=8.0, sensor="r1", id="far", az_deg=dets[-1].az_deg, el_deg=dets[-1].el_deg, range_m=dets[-1].range_m + 200.0)
     snaps = tracker.process([far])
-    assert snaps == []
+    # The track is not updated by it: at most reported coasting (its prediction, no detections).
+    assert all(s.detections == () for s in snaps)
     (after,) = tracker.tracks("confirmed")
     assert after.t == before.t and after.position == before.position
     assert tracker.n_tracks == 2  # the far detection started a tentative track instead
@@ -447,18 +448,34 @@ def test_report_coasting_reports_a_missed_track_as_its_prediction_to_the_scan_ti
     a = [d for d in simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 12.0, offsets=[0.0], seed=1) if d.t != 8.0]
     b = simulate(site, [((-900.0, -400.0, 80.0), (0.0, 4.0, 0.0))], 12.0, offsets=[0.0], seed=2)
     runs = {}
-    for coast in (False, True):
+    for coast in (False, "range"):
         tracker = Tracker(site, report_coasting=coast)
         runs[coast] = {batch[0].t: tracker.process(batch) for batch in by_time(sorted(a + b, key=lambda d: d.t))}
     near = lambda snaps: [s for s in snaps if s.position[0] > 0]  # noqa: E731 (target a's snapshots)
-    assert near(runs[False][8.0]) == []  # by default only detections update and report a track
-    (coasted,) = near(runs[True][8.0])
-    (before,) = near(runs[True][7.0])
+    assert near(runs[False][8.0]) == []  # without it only detections update and report a track
+    (coasted,) = near(runs["range"][8.0])
+    (before,) = near(runs["range"][7.0])
     assert coasted.t == 8.0 and coasted.detections == () and coasted.track == before.track
     # The prediction of a constant-velocity target: about one second of 5 m/s further east,
     # with a covariance grown by the process noise (P' = F P F^T + Q is larger in position).
     assert abs(coasted.position[0] - before.position[0] - 5.0) < 3.0
     assert np.trace(coasted.covariance_array[:3, :3]) > np.trace(before.covariance_array[:3, :3])
     # ... and the track carries on with the next detection under the same id.
-    (after,) = near(runs[True][9.0])
+    (after,) = near(runs["range"][9.0])
     assert after.track == before.track and after.detections != ()
+
+
+def test_report_coasting_range_reports_only_misses_of_a_sensor_that_locates_the_track():
+    # Passive-only: a bearing sensor's miss is not reported under "range" (its tracks are
+    # reported at the other sensors' bearing hits), but is under True.
+    site = passive_site()
+    targets = [((600.0, 400.0, 80.0), (8.0, 2.0, 0.0)), ((900.0, 900.0, 60.0), (-5.0, -6.0, 0.0))]
+    dets = simulate(site, targets, 30.0, seed=11)
+    rf1 = sorted({d.t for d in dets if d.sensor == "rf1" and d.t > 20.0})[0]
+    dropped = [d for d in dets if not (d.sensor == "rf1" and d.t == rf1 and d.id.endswith("-0"))]
+    coasted = {}
+    for mode in ("range", True):
+        tracker = Tracker(site, report_coasting=mode)
+        coasted[mode] = [s for batch in by_time(dropped) for s in tracker.process(batch) if s.detections == ()]
+    assert coasted["range"] == []
+    assert any(s.t == rf1 for s in coasted[True])

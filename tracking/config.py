@@ -134,7 +134,8 @@ class TrackerConfig:
     target and the younger is dropped (0 disables); ``report_coasting``: a
     confirmed track that a scan covered but did not detect is reported too, as
     its prediction to the scan time (no detections), not only tracks updated
-    by a detection.
+    by a detection: ``"range"`` for scans of sensors that locate a track alone
+    (radar, ADS-B), ``True`` for every sensor's, ``False`` never.
     """
 
     motion: Any = "imm"
@@ -156,7 +157,7 @@ class TrackerConfig:
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
     merge_radius_m: float = 50.0
-    report_coasting: bool = False
+    report_coasting: Any = "range"
 
     def __post_init__(self):
         for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):
@@ -183,6 +184,8 @@ class TrackerConfig:
             problems.append("confirm.false_track_prob and missed_track_prob must be in (0, 1)")
         if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
+        if self.report_coasting not in (True, False, "range"):
+            problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

@@ -828,8 +828,15 @@ class Tracker:
         # update too (the track's score fell by ln(1 - P_D)); the snapshot is the
         # prediction to the scan time, with its grown covariance and no detections, so a
         # consumer sees the track at every opportunity rather than a stale last fix.
+        # "range" (default): only for a sensor that locates the track alone (radar,
+        # ADS-B), whose scans are a radar track's only update opportunities; a passive
+        # track is reported at its many bearing hits, and reporting it at each bearing
+        # sensor's miss only prolongs ghosts (passive_crlb: false tracks 0.80 -> 0.88/step).
         missed, pred = self._coasted or (None, None)
-        if emit and self.config.report_coasting and missed is not None and len(missed) == len(c["id"]):
+        coast = self.config.report_coasting
+        if coast == "range":  # only misses by a sensor that locates the track alone
+            coast = self._sensors[scan.sensor].type in _LOCALISING
+        if emit and coast and missed is not None and len(missed) == len(c["id"]):
             cst = np.flatnonzero(conf & ~kill & missed & (c["t_hit"] != t))
             if len(cst):
                 cols = {**c, **pred, "t": np.full(len(c["id"]), t)}
