@@ -85,7 +85,8 @@ def test_gating_rejects_a_far_detection():
     # 200 m off in range: ~66 sigma of the 3 m radar range noise, far outside the 99.9% gate.
     far = Detection(t=8.0, sensor="r1", id="far", az_deg=dets[-1].az_deg, el_deg=dets[-1].el_deg, range_m=dets[-1].range_m + 200.0)
     snaps = tracker.process([far])
-    assert snaps == []
+    # The track is not updated by it: at most reported coasting (its prediction, no detections).
+    assert all(s.detections == () for s in snaps)
     (after,) = tracker.tracks("confirmed")
     assert after.t == before.t and after.position == before.position
     assert tracker.n_tracks == 2  # the far detection started a tentative track instead
@@ -408,3 +409,73 @@ def test_bearings_crossing_in_radar_coverage_confirm_only_with_a_radar_report_th
 
     assert confirmed_near_drone(bearings + filler) == []
     assert confirmed_near_drone(bearings + filler + echoes)
+
+
+def test_imm_gate_takes_a_manoeuvre_that_only_the_high_noise_mode_explains():
+    # Two CV modes (q 0.01 and 50 m^2/s^3) with identical rows of the mode transition
+    # matrix: every prediction has mode probabilities (0.9, 0.1) and both modes start
+    # from the same mixed state, so with ADS-B's linear position measurement (R = 1 m^2 I)
+    # the moment-matched predicted covariance is P = P_1 + 0.1 (Q_2 - Q_1) and mode 2's is
+    # P_2 = P + 0.9 (Q_2 - Q_1), Q_j = q_j dt^3 / 3 I in position.
+    from droneshield.core.types import Sensor
+
+    q1, q2, dt = 0.01, 50.0, 1.0
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=1.0, p_detect=1.0, max_range_m=5000.0),))
+    motion = {"name": "imm", "modes": [{"name": "cv", "q_mps2": q1}, {"name": "cv", "q_mps2": q2}],
+              "matrix": [[0.9, 0.1], [0.9, 0.1]]}
+    tracker = Tracker(site, motion=motion)
+    p0, v = np.array([100.0, 200.0, 50.0]), np.array([5.0, 0.0, 0.0])
+    for k in range(10):
+        tracker.process([Detection(t=float(k), sensor="ads", id=f"d{k}", position=tuple(p0 + v * k))])
+    (pred,) = tracker.tracks("confirmed", t_s=10.0)
+    P = pred.covariance_array[:3, :3]
+    dQ = (q2 - q1) * dt**3 / 3.0 * np.eye(3)
+    S_moment, S_mode2 = P + np.eye(3), P + 0.9 * dQ + np.eye(3)
+    gate = chi2.ppf(0.999, 3)
+    # A 2.5-sigma deviation of mode 2 along east (NIS 6.25 under mode 2) ...
+    e = np.array([1.0, 0.0, 0.0])
+    y = e * 2.5 / np.sqrt(e @ np.linalg.solve(S_mode2, e))
+    assert y @ np.linalg.solve(S_mode2, y) < gate
+    assert y @ np.linalg.solve(S_moment, y) > gate  # ... is far outside the moment-matched gate
+    z = np.asarray(pred.position) + y
+    snaps = tracker.process([Detection(t=10.0, sensor="ads", id="jink", position=tuple(z))])
+    assert [s.detections for s in snaps if s.status == "confirmed"] == [("jink",)]
+    assert tracker.n_tracks == 1  # the report updated the track; it did not start another
+
+
+def test_report_coasting_reports_a_missed_track_as_its_prediction_to_the_scan_time():
+    site = Site(sensors=(radar(pd=1.0),))
+    a = [d for d in simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 12.0, offsets=[0.0], seed=1) if d.t != 8.0]
+    b = simulate(site, [((-900.0, -400.0, 80.0), (0.0, 4.0, 0.0))], 12.0, offsets=[0.0], seed=2)
+    runs = {}
+    for coast in (False, "range"):
+        tracker = Tracker(site, report_coasting=coast)
+        runs[coast] = {batch[0].t: tracker.process(batch) for batch in by_time(sorted(a + b, key=lambda d: d.t))}
+    near = lambda snaps: [s for s in snaps if s.position[0] > 0]  # noqa: E731 (target a's snapshots)
+    assert near(runs[False][8.0]) == []  # without it only detections update and report a track
+    (coasted,) = near(runs["range"][8.0])
+    (before,) = near(runs["range"][7.0])
+    assert coasted.t == 8.0 and coasted.detections == () and coasted.track == before.track
+    # The prediction of a constant-velocity target: about one second of 5 m/s further east,
+    # with a covariance grown by the process noise (P' = F P F^T + Q is larger in position).
+    assert abs(coasted.position[0] - before.position[0] - 5.0) < 3.0
+    assert np.trace(coasted.covariance_array[:3, :3]) > np.trace(before.covariance_array[:3, :3])
+    # ... and the track carries on with the next detection under the same id.
+    (after,) = near(runs["range"][9.0])
+    assert after.track == before.track and after.detections != ()
+
+
+def test_report_coasting_range_reports_only_misses_of_a_sensor_that_locates_the_track():
+    # Passive-only: a bearing sensor's miss is not reported under "range" (its tracks are
+    # reported at the other sensors' bearing hits), but is under True.
+    site = passive_site()
+    targets = [((600.0, 400.0, 80.0), (8.0, 2.0, 0.0)), ((900.0, 900.0, 60.0), (-5.0, -6.0, 0.0))]
+    dets = simulate(site, targets, 30.0, seed=11)
+    rf1 = sorted({d.t for d in dets if d.sensor == "rf1" and d.t > 20.0})[0]
+    dropped = [d for d in dets if not (d.sensor == "rf1" and d.t == rf1 and d.id.endswith("-0"))]
+    coasted = {}
+    for mode in ("range", True):
+        tracker = Tracker(site, report_coasting=mode)
+        coasted[mode] = [s for batch in by_time(dropped) for s in tracker.process(batch) if s.detections == ()]
+    assert coasted["range"] == []
+    assert any(s.t == rf1 for s in coasted[True])

@@ -91,6 +91,8 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "height_sigma_m": 150.0,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
+    # ... and of its vertical component (m/s; None: velocity_sigma_mps) for single-point starts.
+    "velocity_sigma_vertical_mps": 5.0,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # A sensor with no report for this long no longer counts as covering a candidate
@@ -129,7 +131,11 @@ class TrackerConfig:
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
     their summed covariances (candidates within ``merge_radius_m``) are one
-    target and the younger is dropped (0 disables).
+    target and the younger is dropped (0 disables); ``report_coasting``: a
+    confirmed track that a scan covered but did not detect is reported too, as
+    its prediction to the scan time (no detections), not only tracks updated
+    by a detection: ``"range"`` for scans of sensors that locate a track alone
+    (radar, ADS-B), ``True`` for every sensor's, ``False`` never.
     """
 
     motion: Any = "imm"
@@ -151,6 +157,7 @@ class TrackerConfig:
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
     merge_radius_m: float = 50.0
+    report_coasting: Any = "range"
 
     def __post_init__(self):
         for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):
@@ -177,6 +184,8 @@ class TrackerConfig:
             problems.append("confirm.false_track_prob and missed_track_prob must be in (0, 1)")
         if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
+        if self.report_coasting not in (True, False, "range"):
+            problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

@@ -419,11 +419,23 @@ class ModeSet:
         return len(self.models)
 
     def initial_mu(self) -> np.ndarray:
-        """Prior mode probabilities (M,): the given ones, else uniform."""
+        """Prior mode probabilities (M,): the given ones, else the chain's stationary distribution.
+
+        A target first detected at a random moment is in each mode with the
+        long-run fraction of time the chain spends there: for the sojourn law
+        (flow out of mode i at rate 1/T_i, spread evenly) that is
+        :math:`\\mu_i = T_i / \\sum_k T_k`; for a fixed ``matrix`` its left
+        eigenvector of eigenvalue 1.
+        """
         M = self.n_modes
-        if self.initial_probabilities is None:
-            return np.full(M, 1.0 / M)
-        return np.asarray(self.initial_probabilities, dtype=float)
+        if self.initial_probabilities is not None:
+            return np.asarray(self.initial_probabilities, dtype=float)
+        if self.matrix is None:
+            T = np.asarray(self.sojourn_s, dtype=float)
+            return T / T.sum()
+        w, V = np.linalg.eig(np.asarray(self.matrix, dtype=float).T)
+        mu = np.abs(np.real(V[:, np.argmin(np.abs(w - 1.0))]))
+        return mu / mu.sum() if mu.sum() > 0 else np.full(M, 1.0 / M)
 
     def transition_matrix(self, dt_s) -> np.ndarray:
         """Mode transition matrices (n, M, M), rows: from-mode, columns: to-mode."""
@@ -441,17 +453,27 @@ class ModeSet:
 
 
 def default_mode_set(
-    q_cruise_mps2: float = 0.5,
+    q_cruise_mps2: float = 0.1,
     turn_rate_dps: float = 15.0,
     q_turn_mps2: float = 1.0,
     hover_tau_s: float = 2.0,
     q_hover_mps2: float = 0.2,
     q_manoeuvre_mps2: float = 20.0,
-    sojourn_s: Sequence[float] = (8.0, 4.0, 4.0, 6.0, 3.0),
+    sojourn_s: Sequence[float] = (20.0, 4.0, 4.0, 10.0, 3.0),
 ) -> ModeSet:
     """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
 
     Spectral densities in m^2/s^3, turn rate in deg/s, sojourn times in s.
+    Cruise is the quiet phase between manoeuvres (which the other modes
+    cover): an autopilot holding course against gusts, whose velocity wanders
+    by tenths of m/s per second (q = 0.1: 0.3 m/s per square-root second).
+    The sojourn times are the mean durations of each flight phase: drones fly
+    legs of tens of seconds between waypoints (cruise, 20 s) and hold station
+    for long spells (hover, 10 s), while turns and sprints/dives last seconds.
+    They set the prior weight of each mode between detections (the chain's
+    stationary probabilities are proportional to them), so a short cruise
+    sojourn keeps a steady drone's prediction weighted towards the high-noise
+    modes and its covariance wider than its motion.
     """
     return ModeSet(
         models=(
