@@ -60,6 +60,13 @@ DEFAULT_CONFIRM: Mapping[str, Any] = {
     # ... and only once the track's hits locate it: two radar/ADS-B reports, or bearings
     # of init.min_sensors distinct passive sensors (see Tracker._localised).
     "require_localised": True,
+    # ... and only once its covariance locates it: horizontal sigma (largest axis) at most
+    # delete.max_position_sigma_m. A passive triangulation at long range starts elongated
+    # (hundreds of metres along the range); such a tentative track is kept while its hits
+    # pass the existence test and its sigma stays within its birth value, and confirms
+    # when temporal integration has shrunk it (False: tentative tracks above the sigma
+    # bound are dropped at once, and confirmation ignores the covariance).
+    "require_covariance": True,
 }
 
 DEFAULT_DELETE: Mapping[str, Any] = {
@@ -89,10 +96,17 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # Prior on height above the site (m) for azimuth-only triangulation (height unobservable).
     "height_prior_m": 60.0,
     "height_sigma_m": 150.0,
+    # Tracks seen only by azimuth-only sensors: their height (and vertical velocity) revert
+    # to the prior with this time constant (s), so the height variance stays bounded by the
+    # prior's instead of growing without bound (0 disables; see Tracker._revert_unobserved_height).
+    "height_reversion_s": 5.0,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
+    # Test a further sensor's azimuth against the pair intersection's covariance projected
+    # on its cross-range direction (False: the intersection's worst-axis sigma, isotropic).
+    "projected_consistency": True,
     # A sensor with no report for this long no longer counts as covering a candidate
     # (so a silent sensor does not block initiation); at stream start all count.
     "silent_after_s": 5.0,
@@ -106,6 +120,8 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "rp_delay_s": 1.0,
     # A hypothesis of a group is pruned when its score falls this far below the group's best.
     "rp_prune_llr": 8.0,
+    # Bearings taken only by range-parameterised hypotheses still join triangulation.
+    "rp_share_bearings": False,
 }
 
 
@@ -124,7 +140,9 @@ class TrackerConfig:
     of one scan passed to initiation (the rest counted as ``clutter_flood``);
     ``clutter_density_floor`` smallest false-alarm density used in the score,
     as false alarms per scan per unit measurement volume (rad, m, px);
-    ``spatial_gate`` enable the coarse k-d tree gate; ``timing_window`` number of
+    ``spatial_gate`` enable the coarse k-d tree gate; ``gate_coverage`` gate out
+    a sensor's detections for tracks beyond its ``max_range_m`` by more than the
+    gate's sigmas of their range uncertainty; ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
@@ -147,6 +165,7 @@ class TrackerConfig:
     max_unassociated_per_scan: int = 200
     clutter_density_floor: float = 1e-3
     spatial_gate: bool = True
+    gate_coverage: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0

@@ -196,9 +196,10 @@ def triangulate(
     prior's mean is ``velocity_prior_mps`` (ENU m/s, default zero).
 
     Returns ``(x, P, chi2_value, dof)``: the estimate, its covariance (inverse
-    Gauss–Newton information, priors included), the measurement part of the
-    cost at the solution and its degrees of freedom (sum of measurement
-    dimensions minus 3).
+    Gauss–Newton information, priors included), the cost at the solution
+    (measurements and priors) and its degrees of freedom (sum of measurement
+    dimensions, plus 3 velocity-prior and 1 height-prior pseudo-measurements,
+    minus the 6 state dimensions).
     """
     from .measurements import measurement_for
 
@@ -236,10 +237,14 @@ def triangulate(
         x = x + step
         if np.all(np.abs(step[:3]) < 1e-4):
             break
-    # Final cost at the solution.
-    cost = 0.0
+    # Final cost at the solution, priors included: the velocity prior's 3 and the height
+    # prior's 1 pseudo-measurements count in the degrees of freedom as they do in the
+    # cost (with only azimuths the height is fixed by its prior alone, so three
+    # azimuths leave one degree of freedom, not zero).
+    dx = x - prior_mean
+    cost = float(dx @ prior_info @ dx)
     info = prior_info.copy()
-    dof = -3
+    dof = -3 + (1 if height_prior is not None else 0)
     for model, z, F in models:
         xk = (F @ x)[None, :]
         r = model.residual(z, model.h(xk))[0]
@@ -322,6 +327,8 @@ class AutoInitiator:
         self._pos = np.array([s.position for s in self._sensors], float).reshape(-1, 3)
         self._pd = np.array([s.p_detect for s in self._sensors], float)
         self._maxr = np.array([s.max_range_m for s in self._sensors], float)
+        self._acoustic = np.array([s.type == "acoustic" for s in self._sensors], bool)
+        self._c_sound = np.array([s.speed_of_sound_mps for s in self._sensors], float)
         self._last_seen = np.full(len(self._sensors), -np.inf)
 
     # -- rollback support ----------------------------------------------------
@@ -333,8 +340,12 @@ class AutoInitiator:
         self._last_seen = last.copy()
 
     # -- main entry ----------------------------------------------------------
-    def propose(self, t_s: float, detections: Sequence[Detection]) -> list[NewTrack]:
-        """New tracks from one scan's unassociated detections at ``t_s`` (s)."""
+    def propose(self, t_s: float, detections: Sequence[Detection], held: Sequence[Detection] = ()) -> list[NewTrack]:
+        """New tracks from one scan's unassociated detections at ``t_s`` (s).
+
+        ``held``: passive detections of the scan that only range-parameterised hypotheses
+        took; they join triangulation (and wait for partners) but never start a group.
+        """
         out: list[NewTrack] = []
         p = self.p
         passive = []
@@ -348,8 +359,10 @@ class AutoInitiator:
                 passive.append(det)
         if not np.any(np.isfinite(self._last_seen)):
             self._last_seen[:] = t_s  # every sensor presumed alive at stream start
-        if detections:
-            self._last_seen[self._index[detections[0].sensor]] = t_s
+        n_free = len(passive)
+        passive.extend(d for d in held if self._sensors[self._index[d.sensor]].type in PASSIVE_TYPES)
+        if detections or held:
+            self._last_seen[self._index[(detections or held)[0].sensor]] = t_s
         # Drop bearings that waited too long.
         if len(self.pending):
             self.pending = self.pending.take(self.pending.t >= t_s - p["window_s"])
@@ -359,9 +372,10 @@ class AutoInitiator:
             out.extend(tracks)
             if len(self.pending):
                 self.pending = self.pending.take(~used_old)
+            may_start = (np.arange(len(passive)) < n_free)[~used_new]
             new = new.take(~used_new)
             if p["range_parameterised"] and len(new):
-                started, consumed_old, rp_tracks = self._range_parameterised(t_s, new)
+                started, consumed_old, rp_tracks = self._range_parameterised(t_s, new, may_start)
                 out.extend(rp_tracks)
                 if len(self.pending):
                     self.pending = self.pending.take(~consumed_old)
@@ -439,8 +453,26 @@ class AutoInitiator:
         with np.errstate(invalid="ignore", divide="ignore"):
             h = np.where(wsum > 0, (np.nan_to_num(ha) * wa + np.nan_to_num(hb) * wb) / wsum, p["height_prior_m"])
         pts = np.column_stack([xy, h])
-        # Position spread of the intersection (crossing geometry), as extra angle allowance.
+        # Position spread of the intersection (crossing geometry), as extra angle allowance
+        # of the elevation test.
         pos_sig = np.maximum(ra * allb.sig_az[ia], rb * allb.sig_az[ib]) / np.abs(cross_ab)
+        # Its 2x2 horizontal covariance: with n = (cos az, -sin az) the normal of a line,
+        # n_a . (p - s_a) = r_a da (and likewise for b), so dp = N^-1 [r_a da, r_b db] with
+        # N = [n_a; n_b]. A bearing taken dt away from the scan time adds the target's motion
+        # (max_speed_mps dt) across its line. The third sensor's azimuth test then uses the
+        # spread along *its* cross-range direction, not the worst axis: an intersection
+        # elongated along that sensor's line of sight does not loosen its azimuth test.
+        vmax = p["max_speed_mps"]
+
+        def _t_emit(j, r):
+            return allb.t[j] - np.where(self._acoustic[allb.sensor[j]], r / self._c_sound[allb.sensor[j]], 0.0)
+
+        var_na = (ra * allb.sig_az[ia]) ** 2 + (vmax * np.abs(_t_emit(ia, ra) - t_s)) ** 2
+        var_nb = (rb * allb.sig_az[ib]) ** 2 + (vmax * np.abs(_t_emit(ib, rb) - t_s)) ** 2
+        na = np.stack([np.cos(allb.az[ia]), -np.sin(allb.az[ia])], -1)
+        nb = np.stack([np.cos(allb.az[ib]), -np.sin(allb.az[ib])], -1)
+        Ninv = np.linalg.inv(np.stack([na, nb], axis=1))  # (n, 2, 2)
+        cov_xy = np.einsum("nij,nj,nkj->nik", Ninv, np.stack([var_na, var_nb], -1), Ninv)
         n_c = len(pts)
         n_s = len(self._sensors)
         # 2. evidence of every sensor for every candidate.
@@ -452,7 +484,6 @@ class AutoInitiator:
         n_cover = np.zeros(n_c, dtype=np.int64)
         gate1, gate2 = chi2.ppf(p["consistency_probability"], 1), chi2.ppf(p["consistency_probability"], 2)
         active = self._last_seen >= t_s - p["silent_after_s"]
-        vmax = p["max_speed_mps"]
         for s in range(n_s):
             rel = pts - self._pos[s]
             rng = np.linalg.norm(rel, axis=1)
@@ -467,6 +498,11 @@ class AutoInitiator:
                 continue
             az_pred = np.arctan2(rel[:, 0], rel[:, 1]) % _TWO_PI
             el_pred = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
+            # Variance of the predicted azimuth from the intersection's spread: g^T C g with
+            # g = n / horizontal range the azimuth gradient.
+            hr = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1.0)
+            g = np.stack([np.cos(az_pred), -np.sin(az_pred)], -1) / hr[:, None]
+            var_az_pred = np.einsum("ni,nij,nj->n", g, cov_xy, g)
             order = sel[np.argsort(allb.az[sel])]
             saz = allb.az[order]
             k = np.searchsorted(saz, az_pred)
@@ -481,7 +517,10 @@ class AutoInitiator:
                 t_eff = allb.t[j] - np.where(self._sensors[s].type == "acoustic", rng / self._sensors[s].speed_of_sound_mps, 0.0)
                 dt = np.abs(t_eff - t_s)
                 extra = ((vmax * dt + pos_sig) / np.maximum(rng, 1.0)) ** 2
-                v_az = allb.sig_az[j] ** 2 + extra
+                if p["projected_consistency"]:
+                    v_az = allb.sig_az[j] ** 2 + (vmax * dt / hr) ** 2 + var_az_pred
+                else:
+                    v_az = allb.sig_az[j] ** 2 + extra
                 r_az = (allb.az[j] - az_pred + np.pi) % _TWO_PI - np.pi
                 r2 = r_az**2 / v_az
                 ll = -0.5 * r2 - 0.5 * np.log(_TWO_PI * v_az)
@@ -532,6 +571,9 @@ class AutoInitiator:
             if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))) or (dof > 0 and cost > chi2.ppf(p["consistency_probability"], dof)):
                 self.stats["rejected_tuples"] += 1
                 continue
+            if not self._within_reach(x, P, allb.sensor[idx]):
+                self.stats["rejected_tuples"] += 1
+                continue
             used[idx] = True
             tracks.append(NewTrack(float(t_s), x, P, tuple(dets)))
             self.stats["triangulated"] += 1
@@ -539,8 +581,26 @@ class AutoInitiator:
         used_new[:] = used[n_old:]
         return used_new, used_old, tracks
 
+    def _within_reach(self, x: np.ndarray, P: np.ndarray, sensors: np.ndarray) -> bool:
+        """Whether the refined point may lie inside the range of every sensor that reported it.
+
+        Sensors report only targets within ``max_range_m``: a tuple whose least-squares point
+        is beyond a member's range by more than the consistency quantile of its range sigma
+        (``sqrt(u^T P u)`` along that sensor's line of sight) explains that member's bearing
+        by a target it cannot see -- typically a false alarm's elevation lifting an
+        azimuth-only intersection kilometres up.
+        """
+        k = float(np.sqrt(chi2.ppf(self.p["consistency_probability"], 1)))
+        for s in np.unique(sensors):
+            rel = x[:3] - self._pos[s]
+            r = float(np.linalg.norm(rel))
+            u = rel / max(r, 1e-9)
+            if r - self._maxr[s] > k * float(np.sqrt(max(u @ P[:3, :3] @ u, 0.0))):
+                return False
+        return True
+
     # -- range-parameterised initiation --------------------------------------
-    def _range_parameterised(self, t_s: float, new: _Pending):
+    def _range_parameterised(self, t_s: float, new: _Pending, may_start: np.ndarray | None = None):
         """Groups along the rays of new bearings whose direction persisted for rp_delay_s."""
         p = self.p
         old = self.pending
@@ -551,6 +611,8 @@ class AutoInitiator:
             return started, consumed, tracks
         rate = np.radians(p["max_speed_mps"] / max(p["rp_min_range_m"], 1.0))
         for a in range(len(new)):
+            if may_start is not None and not may_start[a]:
+                continue
             same = np.flatnonzero((old.sensor == new.sensor[a]) & ~consumed)
             if len(same) == 0:
                 continue

@@ -206,6 +206,9 @@ class Tracker:
         self._radar_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type == "radar")
         self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
         self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
+        # Sensors whose reports carry height information (elevation, range or position).
+        self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
+                                if s.type in ("radar", "adsb", "camera") or s.measures_elevation)
         if self._n_sensors > 64:
             raise ValueError(f"the tracker supports at most 64 sensors per site, got {self._n_sensors}")
         self.motion = resolve("motion", cfg.motion)
@@ -222,6 +225,12 @@ class Tracker:
             self.initiator = init
         if hasattr(self.initiator, "bind"):
             self.initiator.bind(site, self._clutter)
+        import inspect
+
+        try:
+            self._initiator_takes_held = "held" in inspect.signature(self.initiator.propose).parameters
+        except (TypeError, ValueError):
+            self._initiator_takes_held = False
         self.rules = ScoreRules.from_config(cfg.confirm, cfg.delete)
         self._cols = self._empty_columns()
         self._next_id = 0
@@ -260,7 +269,7 @@ class Tracker:
             llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
-            n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64),
+            n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
         )
         return cols
 
@@ -304,6 +313,7 @@ class Tracker:
         cols = _take(c, sel)
         if t_s is not None:
             pred = self._est.predict({k: cols[k] for k in self._est.columns()}, np.maximum(t_s - cols["t"], 0.0))
+            self._revert_unobserved_height(pred, np.maximum(t_s - cols["t"], 0.0), cols["smask"])
             cols.update(pred)
             cols["t"] = np.full(len(sel), float(t_s))
         return self._snapshots(cols, np.arange(len(sel)), None)
@@ -562,13 +572,15 @@ class Tracker:
             return
         M = len(dets)
         used_det = np.zeros(M, bool)
+        rp_only = np.zeros(M, bool)  # taken by range-parameterised group members alone
         in_conf_gate = np.zeros(M, bool)
         updated = np.zeros(N, bool)
         if N:
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
-            x6, _ = self._est.mean_cov(pred)
-            pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6)
+            self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"])
+            x6, P6 = self._est.mean_cov(pred)
+            pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
@@ -590,6 +602,7 @@ class Tracker:
                 first = np.ones(len(order), bool)
                 first[1:] = rt[order][1:] != rt[order][:-1]
                 extra_t, extra_d = rt[order][first], rd[order][first]
+                rp_only[extra_d] = True
                 used_det[extra_d] = True
             at = np.concatenate([assignment.track, extra_t]).astype(np.int64)
             ad = np.concatenate([assignment.det, extra_d]).astype(np.int64)
@@ -656,16 +669,61 @@ class Tracker:
             order = sorted(range(len(free)), key=lambda j: -float(free[j].confidence))
             self.stats["clutter_flood"] += len(free) - cap
             free = [free[j] for j in sorted(order[:cap])]
-        if free:
+        # A bearing that only range hypotheses took is still unexplained in range: with
+        # init.rp_share_bearings it joins triangulation too (not new range-parameterised
+        # groups), so a drone whose every sensor's bearings fed a group is still
+        # triangulated once three sensors see it; the triangulated track then takes the
+        # bearings first and the group, starved, expires.
+        held = []
+        if self._initiator_takes_held and cfg.init["rp_share_bearings"]:
+            held = [dets[j] for j in np.flatnonzero(rp_only & ~in_conf_gate)]
+        if free or held:
             try:
-                born = self.initiator.propose(t, free)
+                born = self.initiator.propose(t, free, held=held) if held else self.initiator.propose(t, free)
             except (ValueError, np.linalg.LinAlgError):
                 self.stats["initiation_errors"] += 1
                 born = []
             if born:
                 self._add_tracks(born)
 
-    def _gate(self, sensor, meas_all, z_all, pred, x6):
+    def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray):
+        """Height of tracks that only azimuth-only sensors have seen: an Ornstein–Uhlenbeck
+        reversion to the initiation prior, in place on the predicted columns.
+
+        Azimuths say nothing about height, so such a track's height is known only through
+        the prior ``init.height_prior_m`` +- ``height_sigma_m`` (vertical velocity: 0 +-
+        ``velocity_sigma_mps``); under the motion model's random walk alone its variance
+        grows without bound (hundreds of metres after a minute), and an acoustic false
+        alarm's elevation then gates it and lifts it kilometres. Drones fly within a
+        bounded height band: exact OU discretisation over ``dt`` with time constant
+        ``init.height_reversion_s`` (``a = exp(-dt/tau)``):
+
+        .. math:: u' = u_0 + a (u - u_0),\\quad P' = A P A^T + (1 - a^2)\\,\\sigma_u^2 e_u e_u^T
+
+        (and likewise the vertical velocity towards 0), so the variance tends to the
+        prior's instead of growing. Tracks with a height-measuring hit are left alone.
+        """
+        ip = self.config.init
+        tau = float(ip["height_reversion_s"])
+        if tau <= 0 or not len(smask):
+            return
+        sel = np.flatnonzero((smask & np.uint64(self._height_bits)) == 0)
+        if not len(sel):
+            return
+        a = np.exp(-dt_s[sel] / tau)
+        x, P = pred["x"], pred["P"]
+        shape = (len(sel),) + (1,) * (x.ndim - 2)  # broadcast over IMM modes
+        ab = a.reshape(shape)
+        for i, mean, sig in ((2, float(ip["height_prior_m"]), float(ip["height_sigma_m"])),
+                             (5, 0.0, float(ip["velocity_sigma_mps"]))):
+            x[sel, ..., i] = mean + ab * (x[sel, ..., i] - mean)
+            Ps = P[sel]
+            Ps[..., i, :] *= ab[..., None]
+            Ps[..., :, i] *= ab[..., None]
+            Ps[..., i, i] += (1.0 - ab**2) * sig**2
+            P[sel] = Ps
+
+    def _gate(self, sensor, meas_all, z_all, pred, x6, P6=None):
         """Gated pairs (track, det), their log-likelihood and NIS, and the coverage mask."""
         cfg = self.config
         N, M = len(x6), len(z_all)
@@ -673,9 +731,21 @@ class Tracker:
         zhat = np.asarray(meas0.h(x6), float)
         dim = zhat.shape[1]
         gamma = chi2_gate(dim, float(cfg.gate_probability))
-        rng = np.linalg.norm(x6[:, :3] - sensor.position_array, axis=1)
+        rel = x6[:, :3] - sensor.position_array
+        rng = np.linalg.norm(rel, axis=1)
         finite = np.all(np.isfinite(zhat), axis=1)
         covered = finite & (rng <= sensor.max_range_m)
+        # A sensor reports only targets inside its range: a track whose range from the
+        # sensor exceeds max_range_m by more than the gate's sigmas of its range
+        # uncertainty (sqrt(u^T P u) along the line of sight u) cannot be the source of
+        # this sensor's detections. Without this, a track whose unobserved height has
+        # grown vague (azimuth-only sensors) is pulled anywhere by an acoustic false
+        # alarm's elevation from far outside the array's reach.
+        reachable = np.ones(N, bool)
+        if cfg.gate_coverage and P6 is not None and N:
+            u = rel / np.maximum(rng, 1e-9)[:, None]
+            sig_r = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u, P6[:, :3, :3], u), 0.0))
+            reachable = rng - sensor.max_range_m <= np.sqrt(chi2_gate(1, float(cfg.gate_probability))) * sig_r
         if sensor.type == "camera":
             cam = sensor.camera_model()
             uv, front = cam.project(x6[:, :3])
@@ -706,7 +776,7 @@ class Tracker:
         nis = np.einsum("ni,ni->n", w, w)
         logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum(1)
         ll = -0.5 * (nis + logdet + dim * np.log(2.0 * np.pi))
-        ok = np.isfinite(nis) & (nis <= gamma)
+        ok = np.isfinite(nis) & (nis <= gamma) & reachable[pt]
         return pt[ok], pdet[ok], ll[ok], nis[ok], covered
 
     def _mixture_update(self, pred, new_cols, at, aw, gain, hit_gain, updated):
@@ -766,17 +836,28 @@ class Tracker:
         outside = ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
         # A track whose horizontal position is this uncertain no longer locates anything.
         # Largest eigenvalue of the 2x2 horizontal covariance, in closed form.
-        a_, b_, d_ = P6_all[:, 0, 0], P6_all[:, 0, 1], P6_all[:, 1, 1]
-        lam_max = 0.5 * (a_ + d_) + np.sqrt(0.25 * (a_ - d_) ** 2 + b_**2)
+        lam_max = _horizontal_var_max(P6_all)
         vague = lam_max > rules.max_position_sigma_m**2
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
-        newly = tent & rules.confirms(c["hist"], c["llr"]) & self._localised(c)
+        exists = rules.confirms(c["hist"], c["llr"])
+        by_cov = bool(self.config.confirm["require_covariance"])
+        newly = tent & exists & self._localised(c) & (~vague if by_cov else True)
         c["status"][newly] = CONFIRMED
         self.stats["tracks_confirmed"] += int(newly.sum())
         dt = t - c["t_hit"]
         in_group = c["group"] >= 0
-        drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, rules.drops_tentative(c["n_opp"], dt, c["llr"]))
-        drop |= (c["status"] == TENTATIVE) & (outside | (vague & (c["group"] < 0)))
+        drops = rules.drops_tentative(c["n_opp"], dt, c["llr"])
+        tent_vague = vague
+        if by_cov:
+            # Not yet located by its covariance but passing the existence test (M of its
+            # last N opportunities hit, or the score): it waits for the covariance to shrink
+            # rather than expire after N opportunities; it goes when its hits stop (coast,
+            # or the M-of-N window fails) or when it grows vaguer than it was born.
+            waiting = tent & vague & (rules.hits_in_window(c["hist"]) >= rules.m)
+            drops = np.where(waiting, dt > rules.tentative_max_coast_s, drops)
+            tent_vague = vague & (lam_max > c["var0"])
+        drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, drops)
+        drop |= (c["status"] == TENTATIVE) & (outside | (tent_vague & (c["group"] < 0)))
         conf = c["status"] == CONFIRMED
         kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside | vague)
         if kill.any():
@@ -922,6 +1003,7 @@ class Tracker:
             smiss=np.zeros((k, self._n_sensors), np.int64),
             n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
             rmask=np.zeros(k, np.uint64),
+            var0=_horizontal_var_max(P6),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
@@ -990,6 +1072,12 @@ class Tracker:
                 extra={"score": llr[n]},
             ))
         return out
+
+
+def _horizontal_var_max(P6: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue (m^2) of each 2x2 horizontal position covariance, in closed form."""
+    a_, b_, d_ = P6[:, 0, 0], P6[:, 0, 1], P6[:, 1, 1]
+    return 0.5 * (a_ + d_) + np.sqrt(0.25 * (a_ - d_) ** 2 + b_**2)
 
 
 def _hashable(x):
