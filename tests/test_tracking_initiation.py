@@ -103,3 +103,70 @@ def test_acoustic_bearings_are_triangulated_at_emission_time():
     inst = [Detection(t=0.0, sensor=d.sensor, id=d.id, az_deg=d.az_deg, el_deg=d.el_deg) for d in dets]
     x_nodelay, _, _, _ = triangulate(flat, inst, 0.0, x0=np.concatenate([p + 50.0, v]), velocity_sigma_mps=1.0, velocity_prior_mps=v)
     assert np.linalg.norm(x_nodelay[:3] - p) > 30.0
+
+
+def test_three_azimuths_with_a_height_prior_leave_one_degree_of_freedom():
+    # Azimuths do not depend on height: three of them fix 2 horizontal coordinates and
+    # the height comes from its prior, so the tuple's chi-square has 3 + 3 + 1 - 6 = 1 dof
+    # (velocity and height priors counted as pseudo-measurements). Exact bearings of a
+    # point at the prior height with zero velocity leave zero cost.
+    site = Site(sensors=(rf("a", (0, 0, 0)), rf("b", (1000, 0, 0)), rf("c", (400, 900, 0))))
+    truth = np.array([450.0, 350.0, 60.0])
+    rng = np.random.default_rng(0)
+    dets = [Detection(t=0.0, sensor=s.id, id=s.id, **observe(s, truth, np.zeros(3), 0.0, rng, noise=False))
+            for s in site.sensors]
+    x, P, cost, dof = triangulate(site, dets, 0.0, x0=np.concatenate([truth + 30.0, np.zeros(3)]),
+                                  height_prior=(60.0, 150.0))
+    assert dof == 1
+    assert cost < 1e-6
+    assert np.linalg.norm(x[:3] - truth) < 1e-3
+
+
+def _far_pair_and_third(offset_sigmas: float):
+    # Two sensors 600 m apart see a point 2 km north (their lines cross at 17 degrees: the
+    # intersection is ~7x longer along the range, north, than across it); a third sensor
+    # between them and the point looks along that long axis, with its azimuth displaced
+    # by `offset_sigmas` of its sigma.
+    site = Site(sensors=(rf("a", (0, 0, 3), sigma=1.5), rf("b", (600, 0, 3), sigma=1.5), rf("c", (300, 800, 3), sigma=1.5)))
+    truth = np.array([300.0, 2000.0, 60.0])
+    rng = np.random.default_rng(0)
+    dets = []
+    for s in site.sensors:
+        f = observe(s, truth, np.zeros(3), 0.0, rng, noise=False)
+        if s.id == "c":
+            f["az_deg"] += offset_sigmas * s.sigma_az_deg
+        dets.append(Detection(t=0.0, sensor=s.id, id=s.id, **f))
+    return site, dets
+
+
+def test_a_third_azimuth_is_tested_against_the_intersection_spread_across_its_own_line():
+    # The candidate test uses the pair intersection's covariance projected on the third
+    # sensor's azimuth gradient. Here the intersection's long axis lies along the third
+    # sensor's line of sight, so it hardly widens that sensor's azimuth test: a 6-sigma
+    # azimuth error (the 99.9 % gate is 3.29 sigma plus the small projected spread) is
+    # refused as a candidate. The isotropic allowance (the intersection's worst-axis
+    # sigma, ~270 m, as extra angle at 1.2 km) lets it through to the Gauss-Newton
+    # refinement, whose chi-square (1 dof for three azimuths) then rejects it. An exact
+    # third azimuth starts the track.
+    for projected, offset, tracks, refused_after_refinement in (
+            (True, 6.0, 0, 0), (False, 6.0, 0, 1), (True, 0.0, 1, 0)):
+        site, dets = _far_pair_and_third(offset)
+        init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors}, projected_consistency=projected)
+        born = []
+        for d in dets:
+            born += init.propose(0.0, [d])
+        assert len([b for b in born if b.group < 0]) == tracks, (projected, offset)
+        assert init.stats["rejected_tuples"] == refused_after_refinement, (projected, offset)
+
+
+def test_a_tuple_whose_point_lies_beyond_a_members_range_is_rejected():
+    # An acoustic array reaches 1000 m: its bearing cannot be of a target 1.9 km away,
+    # whatever the chi-square of the tuple says.
+    site = Site(sensors=(rf("a", (0, 0, 3)), rf("b", (600, 0, 3)), rf("c", (300, 520, 3))))
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    x = np.array([1900.0, -450.0, 60.0, 0, 0, 0])
+    P = np.diag([50.0**2, 50.0**2, 150.0**2, 400, 400, 400])
+    assert init._within_reach(x, P, np.array([0, 1, 2]))
+    near = Site(sensors=(rf("a", (0, 0, 3)), rf("b", (600, 0, 3)), rf("c", (300, 520, 3), max_range_m=1000.0)))
+    init = AutoInitiator(near, {s.id: 1e-3 for s in near.sensors})
+    assert not init._within_reach(x, P, np.array([0, 1, 2]))

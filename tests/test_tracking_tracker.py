@@ -408,3 +408,111 @@ def test_bearings_crossing_in_radar_coverage_confirm_only_with_a_radar_report_th
 
     assert confirmed_near_drone(bearings + filler) == []
     assert confirmed_near_drone(bearings + filler + echoes)
+
+
+# --- passive-only: long-range triangulation, coverage, unobserved height --------------------
+
+_FAR_TARGET = [((1900.0, -450.0, 55.0), (-12.0, 4.0, 0.0))]  # 1.4-2 km from the sensors, ENU m, m/s
+
+
+def _three_rf_site(with_acoustic=False):
+    # The passive-only benchmark's RF geometry: 600 m baseline, the target 1.9 km out, so
+    # the three lines of sight cross at 17-45 degrees and one scan's intersection is
+    # ~10x longer along the range (about 300 m sigma) than across it.
+    from _tracking_helpers import acoustic, rf
+
+    s = (rf("rf1", (0, 0, 3), sigma=1.5, pd=1.0), rf("rf2", (600, 0, 3), sigma=1.5, pd=1.0),
+         rf("rf3", (300, 520, 3), sigma=1.5, pd=1.0))
+    if with_acoustic:
+        s = s + (acoustic("ac1", (150, 150, 2), pd=0.9, max_range_m=1000.0),)
+    return Site(sensors=s)
+
+
+def _far_run(seed, duration_s, **config):
+    site = _three_rf_site()
+    dets = simulate(site, _FAR_TARGET, duration_s, period_s=0.5, seed=seed, offsets=[0.0, 0.17, 0.33])
+    tracker = Tracker(site, **config)
+    snaps = [s for b in by_time(dets) for s in tracker.process(b)]
+    return tracker, snaps
+
+
+def _truth_at(t):
+    p0, v = _FAR_TARGET[0]
+    return np.asarray(p0) + np.asarray(v) * t
+
+
+def test_a_far_drone_seen_by_three_azimuth_sensors_confirms_once_its_covariance_locates_it():
+    # The first triangulation is elongated far beyond delete.max_position_sigma_m (80 m);
+    # the tentative track is kept while its hits pass M-of-N and confirms when temporal
+    # integration has brought its horizontal sigma under 80 m -- within 10 s -- with its
+    # error inside the 99.9 % ellipse of that covariance.
+    for seed in range(3):
+        tracker, snaps = _far_run(seed, 12.0)
+        conf = [s for s in snaps if s.status == "confirmed"]
+        assert conf, seed
+        first = conf[0]
+        P2 = first.covariance_array[:2, :2]
+        assert np.sqrt(np.linalg.eigvalsh(P2)[-1]) <= 80.0
+        assert first.t <= 10.0
+        e = np.asarray(first.position[:2]) - _truth_at(first.t)[:2]
+        assert e @ np.linalg.solve(P2, e) <= chi2.ppf(0.999, 2)
+        # Without the covariance rule the elongated start is dropped as vague at once.
+        tracker, snaps = _far_run(seed, 12.0, confirm={"require_covariance": False})
+        assert not [s for s in snaps if s.status == "confirmed"]
+
+
+def test_the_unobserved_height_of_an_azimuth_only_track_stays_within_its_prior():
+    # Azimuths carry no height information: the track's height stays at the prior
+    # (init.height_prior_m 60 m) and its sigma near the prior's 150 m (the OU step's
+    # stationary variance plus the small share of the vertical-velocity prior) instead
+    # of growing with the motion model's random walk, as it does with the reversion off.
+    tracker, _ = _far_run(1, 60.0)
+    (s,) = tracker.tracks("all")
+    assert abs(s.position[2] - 60.0) < 1.0
+    assert 150.0 <= np.sqrt(s.covariance_array[2, 2]) <= 1.1 * 150.0
+    tracker, _ = _far_run(1, 60.0, init={"height_reversion_s": 0.0})
+    (s,) = tracker.tracks("all")
+    assert np.sqrt(s.covariance_array[2, 2]) > 2.0 * 150.0
+
+
+def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
+    # An acoustic array reaching 1000 m reports, every 0.2 s, the far drone's azimuth with
+    # an elevation putting it 400 m up (what a false alarm on that bearing does): the drone
+    # is 1.9 km away, ~900 m beyond the array's reach, many sigmas of the track's range
+    # uncertainty, so none of those reports may update its track (gate_coverage); without
+    # the coverage gate they lift it.
+    for gate_coverage, expect_used in ((True, False), (False, True)):
+        site = _three_rf_site(with_acoustic=True)
+        dets = [d for d in simulate(site, _FAR_TARGET, 20.0, period_s=0.5, seed=1, offsets=[0.0, 0.17, 0.33, 0.0])
+                if d.sensor != "ac1"]
+        ac = site.sensors[3]
+        for k, t in enumerate(np.arange(3.0, 20.0, 0.2)):
+            rel = _truth_at(t) - ac.position_array
+            az = np.degrees(np.arctan2(rel[0], rel[1])) % 360.0
+            el = np.degrees(np.arctan2(400.0, np.hypot(rel[0], rel[1])))
+            dets.append(Detection(t=float(t), sensor="ac1", id=f"ac-{k}", az_deg=float(az), el_deg=float(el)))
+        dets.sort(key=lambda d: (d.t, d.sensor))
+        tracker = Tracker(site, gate_coverage=gate_coverage)
+        snaps = [s for b in by_time(dets) for s in tracker.process(b)]
+        assert any("ac1" in s.sensors for s in snaps) == expect_used
+
+
+def test_range_hypotheses_that_converge_on_one_point_resolve_their_group_when_merging_is_on():
+    # rf2 misses the far drone's first scans, so rf3's lone bearings start a
+    # range-parameterised group before the drone is triangulated; the group then holds
+    # every sensor's bearings. Its two farthest hypotheses are pulled by rf1/rf2 onto
+    # the same point, where each new bearing has the same likelihood under both, so
+    # their score gap freezes below rp_prune_llr and, with rp_merge_probability 0
+    # (default), the group never resolves into a track. Merging converged members
+    # (both seen by two sensors, positions within the 99 % quantile of the summed
+    # covariances) lets the survivor leave the group and be confirmed.
+    from _tracking_helpers import rf
+
+    site = Site(sensors=(rf("rf1", (0, 0, 3), sigma=1.5, pd=0.9), rf("rf2", (600, 0, 3), sigma=1.5, pd=0.9),
+                         rf("rf3", (300, 520, 3), sigma=1.5, pd=0.9)))
+    dets = simulate(site, _FAR_TARGET, 20.0, period_s=0.5, seed=0)
+    for merge, expect in ((0.0, False), (0.99, True)):
+        tracker = Tracker(site, init={"rp_merge_probability": merge})
+        snaps = [s for b in by_time(dets) for s in tracker.process(b)]
+        assert tracker.initiator.stats["rp_groups"] >= 1
+        assert any(s.status == "confirmed" for s in snaps) == expect, merge

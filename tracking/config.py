@@ -67,6 +67,9 @@ DEFAULT_CONFIRM: Mapping[str, Any] = {
     # when temporal integration has shrunk it (False: tentative tracks above the sigma
     # bound are dropped at once, and confirmation ignores the covariance).
     "require_covariance": True,
+    # The horizontal sigma (m) below which the covariance locates the track (None:
+    # delete.max_position_sigma_m, the bound beyond which a track is deleted as vague).
+    "max_position_sigma_m": None,
 }
 
 DEFAULT_DELETE: Mapping[str, Any] = {
@@ -120,6 +123,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "rp_delay_s": 1.0,
     # A hypothesis of a group is pruned when its score falls this far below the group's best.
     "rp_prune_llr": 8.0,
+    # ... or when a second sensor's bearings have brought it to the same point as the group's
+    # best (position inside this chi-square(3) quantile of the summed covariances; 0: off).
+    "rp_merge_probability": 0.0,
     # Bearings taken only by range-parameterised hypotheses still join triangulation.
     "rp_share_bearings": False,
 }

@@ -815,12 +815,31 @@ class Tracker:
         best = np.full(len(labels), -np.inf)
         np.maximum.at(best, inv, c["llr"][grp])
         drop = c["llr"][grp] < best[inv] - float(self.config.init["rp_prune_llr"])
+        seen_by = np.bitwise_count(c["smask"][grp])
+        mp = float(self.config.init["rp_merge_probability"])
+        if mp > 0 and len(grp) > 1:
+            # Hypotheses that a second sensor's bearings have brought to the same point are
+            # one hypothesis: each new bearing now has the same likelihood under both, so
+            # their score gap is frozen and pruning by score would never decide. A member
+            # whose position is inside the chi-square(3) quantile mp of the summed
+            # covariances about the group's best member (both seen by two sensors, so the
+            # range is observed) goes; the best carries the group on.
+            order = np.lexsort((-c["llr"][grp], inv))
+            head = np.r_[True, inv[order][1:] != inv[order][:-1]]
+            best_local = np.zeros(len(labels), np.int64)
+            best_local[inv[order][head]] = order[head]
+            x6, P6 = self._est.mean_cov({k: c[k][grp] for k in self._est.columns()})
+            b = best_local[inv]
+            d = x6[:, :3] - x6[b, :3]
+            S = P6[:, :3, :3] + P6[b, :3, :3]
+            m2 = np.einsum("ni,ni->n", d, np.linalg.solve(S, d[..., None])[..., 0])
+            same = (m2 <= chi2_gate(3, mp)) & (np.arange(len(grp)) != b) & (seen_by >= 2) & (seen_by[b] >= 2)
+            drop |= same
         c["status"][grp[drop]] = DELETED
         alive = ~drop
         counts = np.bincount(inv[alive], minlength=len(labels))
         # The last hypothesis leaves its group once a second sensor has seen it
         # (range becomes observable); it then earns confirmation like any new track.
-        seen_by = np.bitwise_count(c["smask"][grp])
         release = alive & (counts[inv] == 1) & (seen_by >= 2)
         rel = grp[release]
         c["group"][rel] = -1
@@ -841,7 +860,9 @@ class Tracker:
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
         exists = rules.confirms(c["hist"], c["llr"])
         by_cov = bool(self.config.confirm["require_covariance"])
-        newly = tent & exists & self._localised(c) & (~vague if by_cov else True)
+        sig_c = self.config.confirm["max_position_sigma_m"]
+        unlocated = lam_max > (rules.max_position_sigma_m if sig_c is None else float(sig_c)) ** 2
+        newly = tent & exists & self._localised(c) & (~unlocated if by_cov else True)
         c["status"][newly] = CONFIRMED
         self.stats["tracks_confirmed"] += int(newly.sum())
         dt = t - c["t_hit"]
@@ -853,7 +874,7 @@ class Tracker:
             # last N opportunities hit, or the score): it waits for the covariance to shrink
             # rather than expire after N opportunities; it goes when its hits stop (coast,
             # or the M-of-N window fails) or when it grows vaguer than it was born.
-            waiting = tent & vague & (rules.hits_in_window(c["hist"]) >= rules.m)
+            waiting = tent & unlocated & (rules.hits_in_window(c["hist"]) >= rules.m)
             drops = np.where(waiting, dt > rules.tentative_max_coast_s, drops)
             tent_vague = vague & (lam_max > c["var0"])
         drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, drops)
