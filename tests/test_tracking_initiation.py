@@ -170,3 +170,19 @@ def test_a_tuple_whose_point_lies_beyond_a_members_range_is_rejected():
     near = Site(sensors=(rf("a", (0, 0, 3)), rf("b", (600, 0, 3)), rf("c", (300, 520, 3), max_range_m=1000.0)))
     init = AutoInitiator(near, {s.id: 1e-3 for s in near.sensors})
     assert not init._within_reach(x, P, np.array([0, 1, 2]))
+
+
+def test_the_s_d_assignment_prefers_three_real_tuples_to_one_ghost_that_blocks_them():
+    # Candidate 0 (score 30) takes one bearing of each of candidates 1-3 (score 20 each):
+    # greedy by score would start it alone (total 30); the exact set packing starts the
+    # three disjoint tuples (total 60) and tries the blocking one last.
+    member = np.full((4, 9), -1)
+    member[0, [0, 1, 2]] = [0, 1, 2]
+    member[1, [0, 3, 4]] = [0, 3, 4]
+    member[2, [1, 5, 6]] = [1, 5, 6]
+    member[3, [2, 7, 8]] = [2, 7, 8]
+    llr = np.array([30.0, 20.0, 20.0, 20.0])
+    order = np.argsort(-llr, kind="stable")
+    assert AutoInitiator._sd_order(order, member, llr, max_exact=30).tolist() == [1, 2, 3, 0]
+    # Above max_exact the group keeps the greedy order.
+    assert AutoInitiator._sd_order(order, member, llr, max_exact=3).tolist() == [0, 1, 2, 3]

@@ -110,6 +110,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # Test a further sensor's azimuth against the pair intersection's covariance projected
     # on its cross-range direction (False: the intersection's worst-axis sigma, isotropic).
     "projected_consistency": True,
+    # Exact S-D assignment (largest summed score of disjoint tuples) within each group of
+    # candidates sharing bearings, up to this many candidates (larger groups, or 0: greedy).
+    "sd_exact_max": 30,
     # A sensor with no report for this long no longer counts as covering a candidate
     # (so a silent sensor does not block initiation); at stream start all count.
     "silent_after_s": 5.0,

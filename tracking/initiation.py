@@ -549,7 +549,10 @@ class AutoInitiator:
         # 3. greedy S-D assignment: best score first, each bearing once.
         used = np.zeros(len(allb), bool)
         tracks = []
-        for c in viable[np.argsort(-llr[viable], kind="stable")]:
+        order = viable[np.argsort(-llr[viable], kind="stable")]
+        if p["sd_exact_max"] > 0 and len(order) > 1:
+            order = self._sd_order(order, member, llr, int(p["sd_exact_max"]))
+        for c in order:
             idx = member[c][member[c] >= 0]
             if used[idx].any():
                 continue
@@ -580,6 +583,64 @@ class AutoInitiator:
         used_old[:] = used[:n_old]
         used_new[:] = used[n_old:]
         return used_new, used_old, tracks
+
+    @staticmethod
+    def _sd_order(order: np.ndarray, member: np.ndarray, llr: np.ndarray, max_exact: int) -> np.ndarray:
+        """Candidates in the order the refinement tries them: the exact S-D assignment first.
+
+        Candidates that share a bearing conflict; within each connected group of
+        conflicting candidates (up to ``max_exact`` of them) the set of disjoint
+        candidates with the largest summed log-likelihood ratio is found exactly
+        (a set-packing integer programme, :func:`scipy.optimize.milp`) and put first,
+        best score first; the rest follow in score order, so a chosen tuple that the
+        refinement rejects leaves its bearings to the next best. Greedy by score
+        alone lets one ghost tuple whose lines of three different targets happen to
+        meet well take a bearing of each of them and block all three real tuples.
+        """
+        from scipy.optimize import Bounds, LinearConstraint, milp
+        from scipy.sparse import csr_matrix
+
+        rows, cols = [], []
+        for k, c in enumerate(order):
+            b = member[c][member[c] >= 0]
+            rows.extend(b.tolist())
+            cols.extend([k] * len(b))
+        rows, cols = np.asarray(rows), np.asarray(cols)
+        # Connected groups of candidates through shared bearings (union-find).
+        parent = np.arange(len(order))
+
+        def find(i):
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        first_of = {}
+        for b, k in zip(rows.tolist(), cols.tolist()):
+            if b in first_of:
+                ra, rb = find(first_of[b]), find(k)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+            else:
+                first_of[b] = k
+        comp = np.array([find(k) for k in range(len(order))])
+        chosen = np.zeros(len(order), bool)
+        for g in np.unique(comp):
+            ks = np.flatnonzero(comp == g)
+            if len(ks) == 1:
+                chosen[ks] = True
+                continue
+            if len(ks) > max_exact:
+                continue  # greedy for this group
+            sel = np.isin(cols, ks)
+            loc = np.searchsorted(ks, cols[sel])
+            _, brow = np.unique(rows[sel], return_inverse=True)
+            A = csr_matrix((np.ones(sel.sum()), (brow, loc)), shape=(brow.max() + 1, len(ks)))
+            res = milp(-llr[order[ks]], constraints=LinearConstraint(A, -np.inf, 1.0),
+                       integrality=np.ones(len(ks)), bounds=Bounds(0, 1))
+            if res.success and res.x is not None:
+                chosen[ks[res.x > 0.5]] = True
+        return np.concatenate([order[chosen], order[~chosen]])
 
     def _within_reach(self, x: np.ndarray, P: np.ndarray, sensors: np.ndarray) -> bool:
         """Whether the refined point may lie inside the range of every sensor that reported it.
