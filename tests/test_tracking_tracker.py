@@ -408,3 +408,37 @@ def test_bearings_crossing_in_radar_coverage_confirm_only_with_a_radar_report_th
 
     assert confirmed_near_drone(bearings + filler) == []
     assert confirmed_near_drone(bearings + filler + echoes)
+
+
+def _two_drones_in_one_gate(gated_birth):
+    # Drone A flies alone for 5 s and is confirmed; then drone B appears 8 m beside it
+    # (2.7 sigma of the 3 m radar noise: inside A's 99.9 % gate), same velocity.
+    site = Site(sensors=(radar(pd=1.0),))
+    v = (5.0, 0.0, 0.0)
+    a = simulate(site, [((500.0, 300.0, 100.0), v)], 12.0, offsets=[0.0], seed=1)
+    b = [d for d in simulate(site, [((500.0, 308.0, 100.0), v)], 12.0, offsets=[0.0], seed=2) if d.t >= 5.0]
+    b = [dataclasses.replace(d, id=f"b-{d.id}") for d in b]
+    tracker = Tracker(site, init={"gated_birth": gated_birth})
+    for batch in by_time(sorted([*a, *b], key=lambda d: (d.t, str(d.id)))):
+        tracker.process(batch)
+    return tracker
+
+
+def test_second_radar_report_in_a_confirmed_tracks_gate_starts_a_track_when_that_track_took_its_own():
+    # One radar report per object: with A's track holding A's report, B's report in
+    # A's gate is a second object, and B gets a track of its own.
+    tracker = _two_drones_in_one_gate("resolved")
+    conf = tracker.tracks("confirmed")
+    assert len(conf) == 2
+    north = sorted(s.position[1] for s in conf)
+    for y, y_true in zip(north, (300.0, 308.0)):
+        # 3 m range / 0.3 deg (2.6 m at 580 m) noise, many scans: well inside 4 m of each lane.
+        assert abs(y - y_true) < 4.0
+    assert tracker.stats["gated_not_initiated"] == 0
+
+
+def test_gated_birth_never_keeps_the_old_rule_of_no_birth_inside_a_confirmed_gate():
+    tracker = _two_drones_in_one_gate("never")
+    assert len(tracker.tracks("confirmed")) == 1
+    assert tracker.stats["gated_not_initiated"] >= 1
+

@@ -89,6 +89,11 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # Prior on height above the site (m) for azimuth-only triangulation (height unobservable).
     "height_prior_m": 60.0,
     "height_sigma_m": 150.0,
+    # A detection inside a confirmed track's gate that no track took: "never" starts no track
+    # (taken as a second report of that target); "resolved" starts one from a range-measuring
+    # sensor (radar, ADS-B: one report per object) when every confirmed track gating it took
+    # another report of the scan -- then it is a second object beside them.
+    "gated_birth": "resolved",
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
     # Chi-square probability of the consistency test of a candidate tuple.
@@ -177,6 +182,8 @@ class TrackerConfig:
             problems.append("confirm.false_track_prob and missed_track_prob must be in (0, 1)")
         if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
+        if self.init["gated_birth"] not in ("never", "resolved"):
+            problems.append(f"init.gated_birth must be \"never\" or \"resolved\", got {self.init['gated_birth']!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

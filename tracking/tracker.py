@@ -579,8 +579,17 @@ class Tracker:
             used_det |= assignment.associated_detections(M)
             # A detection inside a confirmed track's gate that the track did not take is
             # most likely a second report of it (unresolved targets, multipath): not a new target.
+            # A range-measuring sensor reports each object once, so where every confirmed track
+            # gating the detection took another report of this scan, the detection is a second
+            # object beside them (a formation member whose track was lost, or never started) and
+            # may start a track (init.gated_birth: "resolved"; "never" suppresses it as before).
+            gating = c["status"][pt] == CONFIRMED
+            if cfg.init["gated_birth"] == "resolved" and sensor.type in _LOCALISING:
+                took = np.zeros(N, bool)
+                took[assignment.track] = True
+                gating &= ~took[pt]
             in_conf_gate = np.zeros(M, bool)
-            in_conf_gate[pdet[c["status"][pt] == CONFIRMED]] = True
+            in_conf_gate[pdet[gating]] = True
             # RP group members do not compete: each takes its best remaining gated detection.
             rp = ~sel & ~used_det[pdet]
             extra_t, extra_d = np.zeros(0, np.int64), np.zeros(0, np.int64)
