@@ -442,3 +442,32 @@ def test_gated_birth_never_keeps_the_old_rule_of_no_birth_inside_a_confirmed_gat
     assert len(tracker.tracks("confirmed")) == 1
     assert tracker.stats["gated_not_initiated"] >= 1
 
+
+def test_radar_birth_beside_confirmed_tracks_takes_their_velocity_as_its_prior():
+    # Two confirmed drones 20 m apart at 10 m/s east; a third appears 20 m behind them.
+    # Its prior is their mean velocity, with their mean velocity covariance plus the
+    # sample spread of their velocities (group-motion prior), not N(0, 20^2).
+    site = Site(sensors=(radar(pd=1.0),))
+    v = (10.0, 0.0, 0.0)
+    lead = simulate(site, [((500.0, 300.0, 100.0), v), ((500.0, 320.0, 100.0), v)], 6.0, offsets=[0.0], seed=3)
+    late = [dataclasses.replace(d, id=f"c-{d.id}")
+            for d in simulate(site, [((480.0, 310.0, 100.0), v)], 6.0, offsets=[0.0], seed=5) if d.t == 5.0]
+    tracker = Tracker(site)
+    for batch in by_time(sorted([*lead, *late], key=lambda d: (d.t, str(d.id)))):
+        tracker.process(batch)
+    conf = tracker.tracks("confirmed")
+    new = tracker.tracks("tentative")
+    assert len(conf) == 2 and len(new) == 1
+    vs = np.array([s.velocity for s in conf])
+    Pv = np.array([np.array(s.covariance)[3:, 3:] for s in conf])
+    expect = Pv.mean(axis=0) + np.cov(vs.T)
+    assert np.allclose(new[0].velocity, vs.mean(axis=0))
+    assert np.allclose(np.array(new[0].covariance)[3:, 3:], expect)
+    # ... which holds the true velocity within its 99.9 % ellipsoid (chi-square, 3 dof).
+    e = np.array(new[0].velocity) - np.array(v)
+    assert e @ np.linalg.solve(expect, e) < chi2.ppf(0.999, 3)
+    # Alone (the rule off) it would start with the population prior.
+    off = Tracker(site, init={"group_radius_m": 0.0})
+    for batch in by_time(sorted([*lead, *late], key=lambda d: (d.t, str(d.id)))):
+        off.process(batch)
+    assert np.allclose(np.diag(np.array(off.tracks("tentative")[0].covariance))[3:], 20.0**2)

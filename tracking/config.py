@@ -96,6 +96,11 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "gated_birth": "resolved",
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
+    # A single radar/ADS-B report born within group_radius_m of at least group_min_tracks
+    # confirmed tracks takes their velocity (mean, covariance + spread) as its prior
+    # (a formation member); 0 disables.
+    "group_radius_m": 50.0,
+    "group_min_tracks": 2,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # A sensor with no report for this long no longer counts as covering a candidate
@@ -184,6 +189,8 @@ class TrackerConfig:
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
         if self.init["gated_birth"] not in ("never", "resolved"):
             problems.append(f"init.gated_birth must be \"never\" or \"resolved\", got {self.init['gated_birth']!r}")
+        if int(self.init["group_min_tracks"]) < 1:
+            problems.append(f"init.group_min_tracks must be >= 1, got {self.init['group_min_tracks']!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

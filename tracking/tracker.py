@@ -239,7 +239,7 @@ class Tracker:
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
-             "deleted_vague": 0, "gated_not_initiated": 0}
+             "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -903,6 +903,7 @@ class Tracker:
         k = len(born)
         x6 = np.array([b.x for b in born], float).reshape(k, 6)
         P6 = np.array([b.P for b in born], float).reshape(k, 6, 6)
+        self._group_velocity_prior(born, x6, P6)
         new = self._est.init(x6, P6)
         rules = self.rules
         bh = np.array([rules.birth_hits(len(b.detections)) for b in born], np.int64)
@@ -935,6 +936,43 @@ class Tracker:
         self._next_id += k
         self.stats["tracks_started"] += k
         self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
+
+    def _group_velocity_prior(self, born: Sequence[NewTrack], x6: np.ndarray, P6: np.ndarray):
+        """Velocity prior of a single-report birth beside confirmed tracks: their motion (in place).
+
+        One radar/ADS-B report says nothing about velocity, so such a track starts
+        with the population prior N(0, init.velocity_sigma_mps^2 I). Born within
+        ``init.group_radius_m`` of at least ``init.group_min_tracks`` confirmed
+        tracks, it most likely flies with them (a formation member whose track was
+        lost or never started): its prior becomes the neighbours' mean velocity
+        with covariance their mean velocity covariance plus their sample spread,
+        so a member of another group passing by (a wide spread) keeps a wide prior.
+        Frame: ENU m, m/s.
+        """
+        radius = float(self.config.init["group_radius_m"])
+        need = int(self.config.init["group_min_tracks"])
+        c = self._cols
+        conf = np.flatnonzero(c["status"] == CONFIRMED)
+        if radius <= 0 or len(conf) < need:
+            return
+        single = [i for i, b in enumerate(born)
+                  if len(b.detections) == 1 and b.group < 0 and self._sensors[b.detections[0].sensor].type in _LOCALISING]
+        if not single:
+            return
+        xn, Pn = self._est.mean_cov({k: c[k][conf] for k in self._est.columns()})
+        for i in single:
+            pos = xn[:, :3] + xn[:, 3:] * (born[i].t - c["t"][conf])[:, None]
+            near = np.linalg.norm(pos - x6[i, :3], axis=1) <= radius
+            if near.sum() < need:
+                continue
+            v = xn[near, 3:]
+            vbar = v.mean(axis=0)
+            Sv = Pn[near, 3:, 3:].mean(axis=0) + np.cov(v.T, bias=False).reshape(3, 3)
+            x6[i, 3:] = vbar
+            P6[i, 3:, 3:] = 0.5 * (Sv + Sv.T)
+            P6[i, :3, 3:] = 0.0
+            P6[i, 3:, :3] = 0.0
+            self.stats["group_velocity_prior"] += 1
 
     def _lost_count(self, c) -> np.ndarray:
         """Consecutive misses of the sensors that still *locate* the track.
