@@ -444,20 +444,21 @@ def test_gated_birth_never_keeps_the_old_rule_of_no_birth_inside_a_confirmed_gat
 
 
 def test_radar_birth_beside_confirmed_tracks_takes_their_velocity_as_its_prior():
-    # Two confirmed drones 20 m apart at 10 m/s east; a third appears 20 m behind them.
-    # Its prior is their mean velocity, with their mean velocity covariance plus the
-    # sample spread of their velocities (group-motion prior), not N(0, 20^2).
+    # Three confirmed drones 20 m apart at 10 m/s east; a fourth appears 20 m behind them
+    # (within init.group_radius_m 50 of all three: group_min_tracks 3). Its prior is their
+    # mean velocity, with their mean velocity covariance plus the sample spread of their
+    # velocities (group-motion prior), not N(0, 20^2).
     site = Site(sensors=(radar(pd=1.0),))
     v = (10.0, 0.0, 0.0)
-    lead = simulate(site, [((500.0, 300.0, 100.0), v), ((500.0, 320.0, 100.0), v)], 6.0, offsets=[0.0], seed=3)
+    lead = simulate(site, [((500.0, 300.0 + 20.0 * k, 100.0), v) for k in range(3)], 6.0, offsets=[0.0], seed=3)
     late = [dataclasses.replace(d, id=f"c-{d.id}")
-            for d in simulate(site, [((480.0, 310.0, 100.0), v)], 6.0, offsets=[0.0], seed=5) if d.t == 5.0]
+            for d in simulate(site, [((480.0, 320.0, 100.0), v)], 6.0, offsets=[0.0], seed=5) if d.t == 5.0]
     tracker = Tracker(site)
     for batch in by_time(sorted([*lead, *late], key=lambda d: (d.t, str(d.id)))):
         tracker.process(batch)
     conf = tracker.tracks("confirmed")
     new = tracker.tracks("tentative")
-    assert len(conf) == 2 and len(new) == 1
+    assert len(conf) == 3 and len(new) == 1
     vs = np.array([s.velocity for s in conf])
     Pv = np.array([np.array(s.covariance)[3:, 3:] for s in conf])
     expect = Pv.mean(axis=0) + np.cov(vs.T)
@@ -471,3 +472,64 @@ def test_radar_birth_beside_confirmed_tracks_takes_their_velocity_as_its_prior()
     for batch in by_time(sorted([*lead, *late], key=lambda d: (d.t, str(d.id)))):
         off.process(batch)
     assert np.allclose(np.diag(np.array(off.tracks("tentative")[0].covariance))[3:], 20.0**2)
+
+
+def _formation(formation_sigma_mps, seed=7, extra=()):
+    # Four drones abreast, 20 m apart, 10 m/s east, seen by one radar at ~600 m.
+    site = Site(sensors=(radar(pd=1.0),))
+    v = (10.0, 0.0, 0.0)
+    targets = [((400.0, 400.0 + 20.0 * k, 100.0), v) for k in range(4)] + list(extra)
+    dets = simulate(site, targets, 20.0, offsets=[0.0], seed=seed)
+    tracker = Tracker(site, motion="cv", init={"formation_sigma_mps": formation_sigma_mps})
+    for batch in by_time(dets):
+        tracker.process(batch)
+    return tracker
+
+
+def test_formation_pseudo_measurement_is_the_kalman_update_with_the_neighbours_mean_velocity():
+    # z = mean of the neighbours' velocities, H = [0 I], R = their sample covariance
+    # + sigma_f^2 I + their mean velocity covariance; a plain linear Kalman update.
+    tracker = _formation(0.5)
+    assert tracker.stats["formation_updates"] > 0
+    c = tracker._cols
+    x0, P0 = c["x"].copy(), c["P"].copy()
+    conf = np.flatnonzero(c["status"] == 1)
+    assert len(conf) == 4
+    # An inner member: neighbours 20, 20 and 40 m away (init.group_radius_m 50, group_min_tracks 3).
+    i = conf[np.argsort(x0[conf, 1])[1]]
+    nb = [j for j in conf if j != i and np.linalg.norm(x0[j, :3] - x0[i, :3]) <= 50.0]
+    assert len(nb) == 3
+    v = x0[nb, 3:]
+    R = np.cov(v.T) + 0.25 * np.eye(3) + P0[nb, 3:, 3:].mean(axis=0)
+    H = np.hstack([np.zeros((3, 3)), np.eye(3)])
+    S = H @ P0[i] @ H.T + R
+    K = P0[i] @ H.T @ np.linalg.inv(S)
+    x_expect = x0[i] + K @ (v.mean(axis=0) - x0[i, 3:])
+    P_expect = (np.eye(6) - K @ H) @ P0[i] @ (np.eye(6) - K @ H).T + K @ R @ K.T
+    tracker._formation_velocity(float(c["t"][i]))
+    assert np.allclose(c["x"][i], x_expect)
+    assert np.allclose(c["P"][i], P_expect)
+
+
+def test_formation_members_get_tighter_velocities_that_still_hold_the_truth():
+    off, on = _formation(0.0), _formation(0.5)
+    assert off.stats["formation_updates"] == 0 and on.stats["formation_updates"] > 0
+    gate = chi2.ppf(0.999, 3)
+    for tr in (off, on):
+        for s in tr.tracks("confirmed"):
+            e = np.array(s.velocity) - (10.0, 0.0, 0.0)
+            assert e @ np.linalg.solve(np.array(s.covariance)[3:, 3:], e) < gate
+    tr_off = np.mean([np.trace(np.array(s.covariance)[3:, 3:]) for s in off.tracks("confirmed")])
+    tr_on = np.mean([np.trace(np.array(s.covariance)[3:, 3:]) for s in on.tracks("confirmed")])
+    assert tr_on < tr_off
+
+
+def test_a_drone_crossing_a_formation_is_not_pulled_to_its_velocity():
+    # A fifth drone flying north at 10 m/s passes through the formation: its velocity is
+    # outside the chi-square gate of the group's, so the pseudo-measurement leaves it alone.
+    tracker = _formation(0.5, extra=[((430.0, 330.0, 100.0), (0.0, 10.0, 0.0))])
+    conf = tracker.tracks("confirmed")
+    north = [s for s in conf if s.velocity[1] > 5.0]
+    assert len(north) == 1
+    e = np.array(north[0].velocity) - (0.0, 10.0, 0.0)
+    assert e @ np.linalg.solve(np.array(north[0].covariance)[3:, 3:], e) < chi2.ppf(0.999, 3)

@@ -96,11 +96,16 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "gated_birth": "resolved",
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
-    # A single radar/ADS-B report born within group_radius_m of at least group_min_tracks
-    # confirmed tracks takes their velocity (mean, covariance + spread) as its prior
-    # (a formation member); 0 disables.
+    # Formations. A single radar/ADS-B report born within group_radius_m of at least
+    # group_min_tracks confirmed tracks takes their velocity (mean, covariance + spread)
+    # as its prior; and at each radar/ADS-B scan every confirmed track with that many
+    # confirmed neighbours gets their mean velocity as a pseudo-measurement, with the
+    # station-keeping spread formation_sigma_mps (m/s) of members' velocities about the
+    # group's (see Tracker._formation_velocity). group_radius_m 0 or formation_sigma_mps 0
+    # disables (the latter only the pseudo-measurement).
     "group_radius_m": 50.0,
-    "group_min_tracks": 2,
+    "group_min_tracks": 3,
+    "formation_sigma_mps": 0.5,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # A sensor with no report for this long no longer counts as covering a candidate

@@ -239,7 +239,8 @@ class Tracker:
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
-             "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0}
+             "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
+             "formation_updates": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -655,6 +656,8 @@ class Tracker:
             self._used_ids = {}
             for i, j in zip(at.tolist(), ad.tolist()):
                 self._used_ids.setdefault(i, []).append(dets[j])
+            if sensor.type in _LOCALISING:
+                self._formation_velocity(t)
             self._prune_groups()
             self._confirm_and_delete(t, emit, scan)
         # Initiation from what no track took (and no confirmed track gated).
@@ -743,6 +746,90 @@ class Tracker:
         updated[tracks[is_hit]] = True
         # Every mixed state now refers to the scan time, hit or (mostly) missed.
         c["t"][tracks] = self._scan_t
+
+    def _formation_velocity(self, t: float):
+        r"""Group-motion pseudo-measurement of each confirmed track's velocity (in place).
+
+        Members of a formation fly one velocity: model a track's velocity as the
+        group's plus a station-keeping spread, :math:`v_i = v_g + \delta_i`,
+        :math:`\delta_i \sim N(0, \sigma_f^2 I)` (``init.formation_sigma_mps``).
+        The confirmed tracks within ``init.group_radius_m`` of track i (at least
+        ``init.group_min_tracks``) estimate :math:`v_g` by their mean
+        :math:`\bar v`; the track is updated with the linear pseudo-measurement
+
+        .. math::  z = \bar v = H x + w,\quad H = [0\ I_3\ 0],\quad
+                   R = (\tfrac{1}{3}\operatorname{tr} C + \sigma_f^2) I_3 + \bar P_v / n
+
+        (C the sample covariance of the neighbours' velocities, isotropic so that
+        two neighbours' rank-one spread still covers every direction; :math:`\bar
+        P_v / n` the error of their mean). Neighbours that disagree (another group
+        passing) make R large, and a track whose velocity is outside the
+        ``gate_probability`` chi-square gate of :math:`\bar v` is not a member and
+        is left alone. A swapped report can then not carry a member's velocity (and
+        with it the track) onto a neighbour: the mean velocity of a group is the
+        same whichever member took which report. Run once per scan of a
+        range-measuring sensor; Joseph-form update of every IMM mode (mode
+        probabilities unchanged). Frame: ENU m/s.
+        """
+        cfg = self.config
+        radius = float(cfg.init["group_radius_m"])
+        need = int(cfg.init["group_min_tracks"])
+        sigma_f = float(cfg.init["formation_sigma_mps"])
+        c = self._cols
+        conf = np.flatnonzero((c["status"] == CONFIRMED) & (c["group"] < 0))
+        if radius <= 0 or sigma_f <= 0 or len(conf) < need + 1:
+            return
+        xn, Pn = self._est.mean_cov({k: c[k][conf] for k in self._est.columns()})
+        pos = xn[:, :3] + xn[:, 3:] * (t - c["t"][conf])[:, None]
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
+        if len(pairs) == 0:
+            return
+        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        m = len(conf)
+        n = np.bincount(i, minlength=m).astype(float)
+        v = xn[:, 3:]
+        sv = np.zeros((m, 3))
+        np.add.at(sv, i, v[j])
+        svv = np.zeros((m, 3, 3))
+        np.add.at(svv, i, v[j][:, :, None] * v[j][:, None, :])
+        sP = np.zeros((m, 3, 3))
+        np.add.at(sP, i, Pn[j, 3:, 3:])
+        k = np.flatnonzero(n >= max(need, 2))
+        if not len(k):
+            return
+        nk = n[k]
+        vbar = sv[k] / nk[:, None]
+        C = (svv[k] - nk[:, None, None] * vbar[:, :, None] * vbar[:, None, :]) / (nk - 1.0)[:, None, None]
+        Pbar = sP[k] / nk[:, None, None]
+        # The neighbours' errors are correlated (they share ambiguous reports), so their
+        # mean is bounded as uncertain as one of them (Pbar, not Pbar / n).
+        R = C + sigma_f**2 * np.eye(3) + Pbar
+        gp = float(cfg.gate_probability)
+        # Membership: the track's own velocity inside the chi-square gate of the group's.
+        y = vbar - xn[k, 3:]
+        S = Pn[k, 3:, 3:] + R
+        member = np.einsum("ni,ni->n", y, np.linalg.solve(S, y[..., None])[..., 0]) <= chi2_gate(3, gp)
+        k, vbar, R = k[member], vbar[member], R[member]
+        if not len(k):
+            return
+        rows = conf[k]
+        x, P = c["x"][rows], c["P"][rows]
+        d = x.shape[-1]
+        if x.ndim == 3:  # IMM: (n, M, d), every mode updated with the same pseudo-measurement
+            R = np.broadcast_to(R[:, None], (len(k), x.shape[1], 3, 3))
+            vbar = np.broadcast_to(vbar[:, None], (len(k), x.shape[1], 3))
+        S = P[..., 3:6, 3:6] + R
+        K = P[..., :, 3:6] @ np.linalg.inv(S)
+        x = x + (K @ (vbar - x[..., 3:6])[..., None])[..., 0]
+        H = np.zeros((3, d))
+        H[:, 3:6] = np.eye(3)
+        IKH = np.eye(d) - K @ H
+        P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+        c["x"][rows], c["P"][rows] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
+        self.stats["formation_updates"] += len(rows)
 
     def _prune_groups(self):
         c = self._cols
