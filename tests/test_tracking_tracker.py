@@ -533,3 +533,22 @@ def test_a_drone_crossing_a_formation_is_not_pulled_to_its_velocity():
     assert len(north) == 1
     e = np.array(north[0].velocity) - (0.0, 10.0, 0.0)
     assert e @ np.linalg.solve(np.array(north[0].covariance)[3:, 3:], e) < chi2.ppf(0.999, 3)
+
+
+def test_formation_pseudo_measurement_leaves_the_manoeuvre_mode_free():
+    # Station keeping belongs to the formation-flying modes: the IMM mode of largest
+    # process noise (leaving the formation) keeps its estimate, the others are updated.
+    site = Site(sensors=(radar(pd=1.0),))
+    v = (10.0, 0.0, 0.0)
+    dets = simulate(site, [((400.0, 400.0 + 20.0 * k, 100.0), v) for k in range(4)], 12.0, offsets=[0.0], seed=7)
+    tracker = Tracker(site, init={"formation_sigma_mps": 0.5})
+    for batch in by_time(dets):
+        tracker.process(batch)
+    c = tracker._cols
+    free = tracker._free_mode
+    assert tracker.motion.mode_names[free] == "manoeuvre"
+    x0, P0 = c["x"].copy(), c["P"].copy()
+    tracker._formation_velocity(float(c["t"].max()))
+    moved = np.any(np.abs(c["x"] - x0) > 0, axis=2)  # (tracks, modes)
+    assert moved.any()
+    assert not moved[:, free].any() and np.array_equal(c["P"][:, free], P0[:, free])

@@ -212,6 +212,12 @@ class Tracker:
         self.filter = resolve("filter", cfg.filter)
         self.associator = resolve("associator", cfg.associator)
         self._est = _Estimator(self.motion, self.filter)
+        # The IMM mode of largest process noise over 1 s (the manoeuvre mode), which the
+        # formation pseudo-measurement leaves free (see _formation_velocity).
+        self._free_mode = -1
+        if self._est.imm is not None:
+            q = [np.trace(np.asarray(m.process_noise(np.ones(1)))[0]) for m in self.motion.models]
+            self._free_mode = int(np.argmax(q))
         self._clutter = {sid: self._clutter_density(s) for sid, s in self._sensors.items()}
         init = cfg.initiator
         if isinstance(init, (str, dict)):
@@ -758,18 +764,22 @@ class Tracker:
         :math:`\bar v`; the track is updated with the linear pseudo-measurement
 
         .. math::  z = \bar v = H x + w,\quad H = [0\ I_3\ 0],\quad
-                   R = (\tfrac{1}{3}\operatorname{tr} C + \sigma_f^2) I_3 + \bar P_v / n
+                   R = C + \sigma_f^2 I_3 + \bar P_v
 
-        (C the sample covariance of the neighbours' velocities, isotropic so that
-        two neighbours' rank-one spread still covers every direction; :math:`\bar
-        P_v / n` the error of their mean). Neighbours that disagree (another group
-        passing) make R large, and a track whose velocity is outside the
+        (C the sample covariance of the neighbours' velocities; :math:`\bar P_v`
+        their mean velocity covariance, not divided by their number: their errors
+        are correlated through the reports they share, and fully correlated errors
+        leave the mean as uncertain as one of them). Neighbours that disagree make
+        R large, and a track whose velocity is outside the
         ``gate_probability`` chi-square gate of :math:`\bar v` is not a member and
-        is left alone. A swapped report can then not carry a member's velocity (and
-        with it the track) onto a neighbour: the mean velocity of a group is the
-        same whichever member took which report. Run once per scan of a
-        range-measuring sensor; Joseph-form update of every IMM mode (mode
-        probabilities unchanged). Frame: ENU m/s.
+        is left alone; so is a neighbour whose velocity differs from the track's
+        beyond the chi-square gate of :math:`P_{v,i} + P_{v,j} + 2\sigma_f^2 I` (a
+        different group). A swapped report can then not carry a member's velocity
+        (and with it the track) onto a neighbour: the mean velocity of a group is
+        the same whichever member took which report. Run once per scan of a
+        range-measuring sensor; Joseph-form update of every IMM mode but the one of
+        largest process noise (leaving the formation), mode probabilities
+        unchanged. Frame: ENU m/s.
         """
         cfg = self.config
         radius = float(cfg.init["group_radius_m"])
@@ -786,11 +796,20 @@ class Tracker:
         pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
         if len(pairs) == 0:
             return
+        v = xn[:, 3:]
+        gp = float(cfg.gate_probability)
+        # Neighbours of one formation fly one velocity: a pair whose velocities differ by
+        # more than the chi-square gate of P_v,a + P_v,b + 2 sigma_f^2 I are two groups.
+        a, b = pairs[:, 0], pairs[:, 1]
+        dv = v[a] - v[b]
+        Sp = Pn[a, 3:, 3:] + Pn[b, 3:, 3:] + 2.0 * sigma_f**2 * np.eye(3)
+        pairs = pairs[np.einsum("ni,ni->n", dv, np.linalg.solve(Sp, dv[..., None])[..., 0]) <= chi2_gate(3, gp)]
+        if len(pairs) == 0:
+            return
         i = np.concatenate([pairs[:, 0], pairs[:, 1]])
         j = np.concatenate([pairs[:, 1], pairs[:, 0]])
         m = len(conf)
         n = np.bincount(i, minlength=m).astype(float)
-        v = xn[:, 3:]
         sv = np.zeros((m, 3))
         np.add.at(sv, i, v[j])
         svv = np.zeros((m, 3, 3))
@@ -807,7 +826,6 @@ class Tracker:
         # The neighbours' errors are correlated (they share ambiguous reports), so their
         # mean is bounded as uncertain as one of them (Pbar, not Pbar / n).
         R = C + sigma_f**2 * np.eye(3) + Pbar
-        gp = float(cfg.gate_probability)
         # Membership: the track's own velocity inside the chi-square gate of the group's.
         y = vbar - xn[k, 3:]
         S = Pn[k, 3:, 3:] + R
@@ -828,7 +846,14 @@ class Tracker:
         H[:, 3:6] = np.eye(3)
         IKH = np.eye(d) - K @ H
         P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
-        c["x"][rows], c["P"][rows] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
+        P = 0.5 * (P + np.swapaxes(P, -1, -2))
+        if x.ndim == 3:
+            # Station keeping is a property of the formation-flying modes; the mode of
+            # largest process noise (the manoeuvre: leaving the formation) keeps its own
+            # estimate, so a drone that breaks away is followed by the IMM as before.
+            f = self._free_mode
+            x[:, f], P[:, f] = c["x"][rows][:, f], c["P"][rows][:, f]
+        c["x"][rows], c["P"][rows] = x, P
         self.stats["formation_updates"] += len(rows)
 
     def _prune_groups(self):
