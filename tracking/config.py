@@ -107,6 +107,21 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "velocity_sigma_mps": 20.0,
     # ... and of its vertical component (m/s; None: velocity_sigma_mps) for single-point starts.
     "velocity_sigma_vertical_mps": 5.0,
+    # A detection inside a confirmed track's gate that no track took: "never" starts no track
+    # (taken as a second report of that target); "resolved" starts one from a range-measuring
+    # sensor (radar, ADS-B: one report per object) when every confirmed track gating it took
+    # another report of the scan -- then it is a second object beside them.
+    "gated_birth": "resolved",
+    # Formations. A single radar/ADS-B report born within group_radius_m of at least
+    # group_min_tracks confirmed tracks takes their velocity (mean, covariance + spread)
+    # as its prior; and at each radar/ADS-B scan every confirmed track with that many
+    # confirmed neighbours gets their mean velocity as a pseudo-measurement, with the
+    # station-keeping spread formation_sigma_mps (m/s) of members' velocities about the
+    # group's (see Tracker._formation_velocity). group_radius_m 0 or formation_sigma_mps 0
+    # disables (the latter only the pseudo-measurement).
+    "group_radius_m": 50.0,
+    "group_min_tracks": 3,
+    "formation_sigma_mps": 0.5,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # Test a further sensor's azimuth against the pair intersection's covariance projected
@@ -214,6 +229,10 @@ class TrackerConfig:
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
         if self.report_coasting not in (True, False, "range"):
             problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
+        if self.init["gated_birth"] not in ("never", "resolved"):
+            problems.append(f"init.gated_birth must be \"never\" or \"resolved\", got {self.init['gated_birth']!r}")
+        if int(self.init["group_min_tracks"]) < 1:
+            problems.append(f"init.group_min_tracks must be >= 1, got {self.init['group_min_tracks']!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

@@ -231,6 +231,12 @@ class Tracker:
         self.filter = resolve("filter", cfg.filter)
         self.associator = resolve("associator", cfg.associator)
         self._est = _Estimator(self.motion, self.filter)
+        # The IMM mode of largest process noise over 1 s (the manoeuvre mode), which the
+        # formation pseudo-measurement leaves free (see _formation_velocity).
+        self._free_mode = -1
+        if self._est.imm is not None:
+            q = [np.trace(np.asarray(m.process_noise(np.ones(1)))[0]) for m in self.motion.models]
+            self._free_mode = int(np.argmax(q))
         self._clutter = {sid: self._clutter_density(s) for sid, s in self._sensors.items()}
         init = cfg.initiator
         if isinstance(init, (str, dict)):
@@ -264,7 +270,8 @@ class Tracker:
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
-             "deleted_vague": 0, "gated_not_initiated": 0}
+             "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
+             "formation_updates": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -608,8 +615,17 @@ class Tracker:
             used_det |= assignment.associated_detections(M)
             # A detection inside a confirmed track's gate that the track did not take is
             # most likely a second report of it (unresolved targets, multipath): not a new target.
+            # A range-measuring sensor reports each object once, so where every confirmed track
+            # gating the detection took another report of this scan, the detection is a second
+            # object beside them (a formation member whose track was lost, or never started) and
+            # may start a track (init.gated_birth: "resolved"; "never" suppresses it as before).
+            gating = c["status"][pt] == CONFIRMED
+            if cfg.init["gated_birth"] == "resolved" and sensor.type in _LOCALISING:
+                took = np.zeros(N, bool)
+                took[assignment.track] = True
+                gating &= ~took[pt]
             in_conf_gate = np.zeros(M, bool)
-            in_conf_gate[pdet[c["status"][pt] == CONFIRMED]] = True
+            in_conf_gate[pdet[gating]] = True
             # RP group members do not compete: each takes its best remaining gated detection.
             rp = ~sel & ~used_det[pdet]
             extra_t, extra_d = np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -678,6 +694,8 @@ class Tracker:
                 self._used_ids.setdefault(i, []).append(dets[j])
             # Missed opportunities: reported (report_coasting) as the prediction to the scan time.
             self._coasted = (opp & ~hit, pred)
+            if sensor.type in _LOCALISING:
+                self._formation_velocity(t)
             self._prune_groups()
             self._confirm_and_delete(t, emit, scan)
         # Initiation from what no track took (and no confirmed track gated).
@@ -837,6 +855,109 @@ class Tracker:
         updated[tracks[is_hit]] = True
         # Every mixed state now refers to the scan time, hit or (mostly) missed.
         c["t"][tracks] = self._scan_t
+
+    def _formation_velocity(self, t: float):
+        r"""Group-motion pseudo-measurement of each confirmed track's velocity (in place).
+
+        Members of a formation fly one velocity: model a track's velocity as the
+        group's plus a station-keeping spread, :math:`v_i = v_g + \delta_i`,
+        :math:`\delta_i \sim N(0, \sigma_f^2 I)` (``init.formation_sigma_mps``).
+        The confirmed tracks within ``init.group_radius_m`` of track i (at least
+        ``init.group_min_tracks``) estimate :math:`v_g` by their mean
+        :math:`\bar v`; the track is updated with the linear pseudo-measurement
+
+        .. math::  z = \bar v = H x + w,\quad H = [0\ I_3\ 0],\quad
+                   R = C + \sigma_f^2 I_3 + \bar P_v
+
+        (C the sample covariance of the neighbours' velocities; :math:`\bar P_v`
+        their mean velocity covariance, not divided by their number: their errors
+        are correlated through the reports they share, and fully correlated errors
+        leave the mean as uncertain as one of them). Neighbours that disagree make
+        R large, and a track whose velocity is outside the
+        ``gate_probability`` chi-square gate of :math:`\bar v` is not a member and
+        is left alone; so is a neighbour whose velocity differs from the track's
+        beyond the chi-square gate of :math:`P_{v,i} + P_{v,j} + 2\sigma_f^2 I` (a
+        different group). A swapped report can then not carry a member's velocity
+        (and with it the track) onto a neighbour: the mean velocity of a group is
+        the same whichever member took which report. Run once per scan of a
+        range-measuring sensor; Joseph-form update of every IMM mode but the one of
+        largest process noise (leaving the formation), mode probabilities
+        unchanged. Frame: ENU m/s.
+        """
+        cfg = self.config
+        radius = float(cfg.init["group_radius_m"])
+        need = int(cfg.init["group_min_tracks"])
+        sigma_f = float(cfg.init["formation_sigma_mps"])
+        c = self._cols
+        conf = np.flatnonzero((c["status"] == CONFIRMED) & (c["group"] < 0))
+        if radius <= 0 or sigma_f <= 0 or len(conf) < need + 1:
+            return
+        xn, Pn = self._est.mean_cov({k: c[k][conf] for k in self._est.columns()})
+        pos = xn[:, :3] + xn[:, 3:] * (t - c["t"][conf])[:, None]
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
+        if len(pairs) == 0:
+            return
+        v = xn[:, 3:]
+        gp = float(cfg.gate_probability)
+        # Neighbours of one formation fly one velocity: a pair whose velocities differ by
+        # more than the chi-square gate of P_v,a + P_v,b + 2 sigma_f^2 I are two groups.
+        a, b = pairs[:, 0], pairs[:, 1]
+        dv = v[a] - v[b]
+        Sp = Pn[a, 3:, 3:] + Pn[b, 3:, 3:] + 2.0 * sigma_f**2 * np.eye(3)
+        pairs = pairs[np.einsum("ni,ni->n", dv, np.linalg.solve(Sp, dv[..., None])[..., 0]) <= chi2_gate(3, gp)]
+        if len(pairs) == 0:
+            return
+        i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        m = len(conf)
+        n = np.bincount(i, minlength=m).astype(float)
+        sv = np.zeros((m, 3))
+        np.add.at(sv, i, v[j])
+        svv = np.zeros((m, 3, 3))
+        np.add.at(svv, i, v[j][:, :, None] * v[j][:, None, :])
+        sP = np.zeros((m, 3, 3))
+        np.add.at(sP, i, Pn[j, 3:, 3:])
+        k = np.flatnonzero(n >= max(need, 2))
+        if not len(k):
+            return
+        nk = n[k]
+        vbar = sv[k] / nk[:, None]
+        C = (svv[k] - nk[:, None, None] * vbar[:, :, None] * vbar[:, None, :]) / (nk - 1.0)[:, None, None]
+        Pbar = sP[k] / nk[:, None, None]
+        # The neighbours' errors are correlated (they share ambiguous reports), so their
+        # mean is bounded as uncertain as one of them (Pbar, not Pbar / n).
+        R = C + sigma_f**2 * np.eye(3) + Pbar
+        # Membership: the track's own velocity inside the chi-square gate of the group's.
+        y = vbar - xn[k, 3:]
+        S = Pn[k, 3:, 3:] + R
+        member = np.einsum("ni,ni->n", y, np.linalg.solve(S, y[..., None])[..., 0]) <= chi2_gate(3, gp)
+        k, vbar, R = k[member], vbar[member], R[member]
+        if not len(k):
+            return
+        rows = conf[k]
+        x, P = c["x"][rows], c["P"][rows]
+        d = x.shape[-1]
+        if x.ndim == 3:  # IMM: (n, M, d), every mode updated with the same pseudo-measurement
+            R = np.broadcast_to(R[:, None], (len(k), x.shape[1], 3, 3))
+            vbar = np.broadcast_to(vbar[:, None], (len(k), x.shape[1], 3))
+        S = P[..., 3:6, 3:6] + R
+        K = P[..., :, 3:6] @ np.linalg.inv(S)
+        x = x + (K @ (vbar - x[..., 3:6])[..., None])[..., 0]
+        H = np.zeros((3, d))
+        H[:, 3:6] = np.eye(3)
+        IKH = np.eye(d) - K @ H
+        P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+        P = 0.5 * (P + np.swapaxes(P, -1, -2))
+        if x.ndim == 3:
+            # Station keeping is a property of the formation-flying modes; the mode of
+            # largest process noise (the manoeuvre: leaving the formation) keeps its own
+            # estimate, so a drone that breaks away is followed by the IMM as before.
+            f = self._free_mode
+            x[:, f], P[:, f] = c["x"][rows][:, f], c["P"][rows][:, f]
+        c["x"][rows], c["P"][rows] = x, P
+        self.stats["formation_updates"] += len(rows)
 
     def _prune_groups(self):
         c = self._cols
@@ -1047,6 +1168,7 @@ class Tracker:
         k = len(born)
         x6 = np.array([b.x for b in born], float).reshape(k, 6)
         P6 = np.array([b.P for b in born], float).reshape(k, 6, 6)
+        self._group_velocity_prior(born, x6, P6)
         new = self._est.init(x6, P6)
         rules = self.rules
         bh = np.array([rules.birth_hits(len(b.detections)) for b in born], np.int64)
@@ -1080,6 +1202,43 @@ class Tracker:
         self._next_id += k
         self.stats["tracks_started"] += k
         self._cols = {name: np.concatenate([self._cols[name], new[name]]) for name in self._cols}
+
+    def _group_velocity_prior(self, born: Sequence[NewTrack], x6: np.ndarray, P6: np.ndarray):
+        """Velocity prior of a single-report birth beside confirmed tracks: their motion (in place).
+
+        One radar/ADS-B report says nothing about velocity, so such a track starts
+        with the population prior N(0, init.velocity_sigma_mps^2 I). Born within
+        ``init.group_radius_m`` of at least ``init.group_min_tracks`` confirmed
+        tracks, it most likely flies with them (a formation member whose track was
+        lost or never started): its prior becomes the neighbours' mean velocity
+        with covariance their mean velocity covariance plus their sample spread,
+        so a member of another group passing by (a wide spread) keeps a wide prior.
+        Frame: ENU m, m/s.
+        """
+        radius = float(self.config.init["group_radius_m"])
+        need = int(self.config.init["group_min_tracks"])
+        c = self._cols
+        conf = np.flatnonzero(c["status"] == CONFIRMED)
+        if radius <= 0 or len(conf) < need:
+            return
+        single = [i for i, b in enumerate(born)
+                  if len(b.detections) == 1 and b.group < 0 and self._sensors[b.detections[0].sensor].type in _LOCALISING]
+        if not single:
+            return
+        xn, Pn = self._est.mean_cov({k: c[k][conf] for k in self._est.columns()})
+        for i in single:
+            pos = xn[:, :3] + xn[:, 3:] * (born[i].t - c["t"][conf])[:, None]
+            near = np.linalg.norm(pos - x6[i, :3], axis=1) <= radius
+            if near.sum() < need:
+                continue
+            v = xn[near, 3:]
+            vbar = v.mean(axis=0)
+            Sv = Pn[near, 3:, 3:].mean(axis=0) + np.cov(v.T, bias=False).reshape(3, 3)
+            x6[i, 3:] = vbar
+            P6[i, 3:, 3:] = 0.5 * (Sv + Sv.T)
+            P6[i, :3, 3:] = 0.0
+            P6[i, 3:, :3] = 0.0
+            self.stats["group_velocity_prior"] += 1
 
     def _lost_count(self, c) -> np.ndarray:
         """Consecutive misses of the sensors that still *locate* the track.
