@@ -51,6 +51,7 @@ from droneshield.core.types import Detection, Site, TrackState
 
 from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
+from .filters import cholesky_with_jitter
 from .initiation import NewTrack
 from .scoring import (
     CONFIRMED,
@@ -271,7 +272,7 @@ class Tracker:
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
-             "formation_updates": 0}
+             "formation_updates": 0, "jittered_innovations": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -818,7 +819,10 @@ class Tracker:
         # this union is at most 1 - gate_probability), and its log-likelihood is the
         # mixture's, as in the IMM update. Without an IMM, M = 1 and this is the usual gate.
         y, S, logc = self._est.mode_innovations(rows, meas_all.take(pdet), z_all[pdet])
-        L = np.linalg.cholesky(S)
+        # Jitter only the (rare) innovation covariances that do not factor, never crash.
+        L, jitter = cholesky_with_jitter(S.reshape(-1, dim, dim))
+        L = L.reshape(S.shape)
+        self.stats["jittered_innovations"] += int(np.count_nonzero(jitter))
         w = np.linalg.solve(L, y[..., None])[..., 0]
         nis_m = np.einsum("nmi,nmi->nm", w, w)
         logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
