@@ -732,3 +732,41 @@ def test_formation_pseudo_measurement_leaves_the_manoeuvre_mode_free():
     moved = np.any(np.abs(c["x"] - x0) > 0, axis=2)  # (tracks, modes)
     assert moved.any()
     assert not moved[:, free].any() and np.array_equal(c["P"][:, free], P0[:, free])
+
+
+def test_a_birth_beyond_every_sensors_reach_is_not_added_and_never_needs_jitter():
+    # Two RF arrays both report an elevation of exactly 90 deg with azimuths whose
+    # horizontal lines cross 1 km away: the elevation-implied height is r tan(90 deg)
+    # ~ 1.7e19 m, and the triangulation's information matrix there is singular in height
+    # (variance ~1e67 m^2). Such a state lies beyond every sensor's reach (it would be
+    # deleted as "outside" at the next scan) and, while it lived, each innovation
+    # covariance H P H^T + R computed at that scale was indefinite in floating point.
+    from _tracking_helpers import rf
+
+    site = Site(sensors=(rf("a", (0, 0, 2), el=True), rf("b", (1500, 0, 2), el=True)))
+    tracker = Tracker(site)
+    for k in range(5):
+        tracker.process([Detection(t=float(k), sensor="a", id=f"a{k}", az_deg=45.0, el_deg=90.0),
+                         Detection(t=float(k), sensor="b", id=f"b{k}", az_deg=315.0, el_deg=90.0)])
+    assert tracker.stats["rejected_births"] > 0
+    assert tracker.stats["jittered_innovations"] == 0
+    assert tracker.n_tracks == 0
+
+
+def test_a_birth_whose_covariance_is_not_positive_definite_is_not_added():
+    from droneshield.tracking.initiation import NewTrack
+
+    class Indefinite:
+        def propose(self, t_s, detections):
+            x = np.array([400.0, 300.0, 80.0, 0.0, 0.0, 0.0])
+            good = np.diag([100.0, 100.0, 100.0, 25.0, 25.0, 25.0])
+            bad = good.copy()
+            bad[0, 1] = bad[1, 0] = 200.0  # |rho| = 2: not a covariance
+            return [NewTrack(float(t_s), x, good, tuple(detections)), NewTrack(float(t_s), x + 50.0, bad, tuple(detections))]
+
+    site = Site(sensors=(radar(pd=1.0),))
+    tracker = Tracker(site, initiator=Indefinite())
+    tracker.process([Detection(t=0.0, sensor="r1", id="d0", az_deg=53.0, el_deg=9.0, range_m=500.0)])
+    assert tracker.n_tracks == 1 and tracker.stats["rejected_births"] == 1
+    P = tracker._est.mean_cov({k: tracker._cols[k] for k in tracker._est.columns()})[1]
+    assert np.all(np.linalg.eigvalsh(P) > 0)

@@ -272,7 +272,7 @@ class Tracker:
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
-             "formation_updates": 0, "jittered_innovations": 0}
+             "formation_updates": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -1169,6 +1169,26 @@ class Tracker:
         self._cols = {name: v[keep] for name, v in c.items()}
 
     def _add_tracks(self, born: Sequence[NewTrack]):
+        # A birth that _confirm_and_delete would drop as "outside" (beyond 1.5x the range
+        # of every sensor), or whose covariance is not a covariance (non-finite, not
+        # positive definite), locates nothing; it is not added. Such a state is an
+        # initiator's near-singular information matrix inverted: two elevations of 90 deg
+        # put the intersection at 1e19 m with a height variance of 1e67 m^2, and until the
+        # next scan deleted it, every innovation covariance of it (H P H^T + R at that
+        # scale) was indefinite in floating point: stats["jittered_innovations"].
+        P_all = np.array([b.P for b in born], float).reshape(len(born), 6, 6)
+        x_all = np.array([b.x for b in born], float).reshape(len(born), 6)
+        good = np.all(np.isfinite(P_all.reshape(len(born), -1)), axis=1) & np.all(np.isfinite(x_all), axis=1)
+        dist = np.linalg.norm(np.where(good[:, None], x_all[:, :3], 0.0)[:, None, :] - self._sensor_pos[None], axis=2)
+        good &= np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+        if good.any():
+            sym = 0.5 * (P_all[good] + np.swapaxes(P_all[good], -1, -2))
+            good[good] = np.linalg.eigvalsh(sym)[:, 0] > 0.0
+        if not good.all():
+            self.stats["rejected_births"] += int(np.count_nonzero(~good))
+            born = [b for b, g in zip(born, good) if g]
+            if not born:
+                return
         k = len(born)
         x6 = np.array([b.x for b in born], float).reshape(k, 6)
         P6 = np.array([b.P for b in born], float).reshape(k, 6, 6)
