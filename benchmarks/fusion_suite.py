@@ -48,8 +48,10 @@ ENVIRONMENTS = [
 INTENTS = ["CIVILIAN_DELIVERY", "AERIAL_PHOTOGRAPHY", "PERIM_SURVEILLANCE", "AREA_RECONNAISSANCE", "ATTACK_VECTOR"]
 TRUE_W = np.array([0.15, 0.40, 0.25, 0.20])
 # Tasks: all confirmed tracks, and tracks assessed for at least 10 s (fragments left out).
+# "@position": labels from the object the track follows (label_tracks_by_position) instead of
+# the plurality of the detections it used.
 MIN_DURATION = {"detection": 0.0, "threat": 0.0, "detection@10s": 10.0, "threat@10s": 10.0,
-                "detection@oracle": 0.0}
+                "detection@oracle": 0.0, "detection@position": 0.0, "detection@position10s": 10.0}
 
 
 def perimeter_sensors(site_doc: dict) -> dict:
@@ -237,6 +239,7 @@ def main(argv=None) -> int:
         deployment_table,
         evaluate_scores,
         label_tracks,
+        label_tracks_by_position,
         make_trackset,
         markdown_table,
         mcnemar_table,
@@ -254,10 +257,12 @@ def main(argv=None) -> int:
         for k, v in dt.items():
             timing[k] += v
         labels = label_tracks(tracks, res.detections, res.truth)
+        pos_labels = label_tracks_by_position(tracks, res.truth)
         for task, parts in tsets.items():
             if task.endswith("@oracle"):
                 continue
-            parts.append(make_trackset(rows, labels, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
+            lab = pos_labels if "@position" in task else labels
+            parts.append(make_trackset(rows, lab, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
         from droneshield.fusion.assess import assess_tracks
 
         from droneshield.fusion.evidence import EvidenceConfig
@@ -323,6 +328,11 @@ def main(argv=None) -> int:
           ("## Detection with oracle association (upper bound of the fusion layer, "
            f"{result['tasks']['detection@oracle']['n_tracks']} tracks)"), "",
           markdown_table(result["tasks"]["detection@oracle"]["ablation"]), "",
+          ("## Detection, tracks labelled by the object they follow (label_tracks_by_position), "
+           f"{result['tasks']['detection@position']['n_tracks']} tracks"), "",
+          markdown_table(result["tasks"]["detection@position"]["ablation"]), "",
+          f"## ... and of those, tracks assessed >= 10 s ({result['tasks']['detection@position10s']['n_tracks']} tracks)", "",
+          markdown_table(result["tasks"]["detection@position10s"]["ablation"]), "",
           f"## Threat task (hostile intent), {result['tasks']['threat']['n_tracks']} tracks", "",
           markdown_table(result["tasks"]["threat"]["ablation"])]
     with open(os.path.join(args.out, "fusion_suite.md"), "w", encoding="utf-8") as f:

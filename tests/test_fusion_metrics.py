@@ -96,3 +96,25 @@ def test_cross_validation_reports_eq_c1_intervals_around_the_fold_mean(tmp_path)
     assert len(cv["learned_weights"]) == 5
     path = plot_roc(ts, str(tmp_path / "roc.png"))
     assert (tmp_path / "roc.png").stat().st_size > 1000 and path.endswith("roc.png")
+
+
+def test_position_labels_name_the_object_a_track_follows_not_the_bearings_it_was_fed():
+    from droneshield.core.types import Detection, TrackState, TruthState
+    from droneshield.evaluation.fusion_metrics import label_tracks, label_tracks_by_position
+
+    times = [float(k) for k in range(10)]
+    bird, drone = (0.0, 500.0, 50.0), (300.0, 500.0, 80.0)
+    truth = [TruthState(t, "B1", bird, (0.0, 0.0, 0.0), kind="bird") for t in times]
+    truth += [TruthState(t, "D1", drone, (0.0, 0.0, 0.0), kind="drone", intent="ATTACK_VECTOR") for t in times]
+    dets = [Detection(t, "rad1", f"r{k}", range_m=500.0, extra={"truth_id": "B1"}) for k, t in enumerate(times[:3])]
+    dets += [Detection(t, "rf1", f"b{k}", az_deg=31.0, extra={"truth_id": "D1"}) for k, t in enumerate(times)]
+    cov = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
+    # Track 1 sits on the bird (3 m off) but was handed the drone's 10 bearings and 3 bird reports;
+    # track 2 follows nothing (400 m from both).
+    t1 = [TrackState(t, 1, "confirmed", (3.0, 500.0, 50.0), (0.0, 0.0, 0.0), cov,
+                     (f"b{k}",) + ((f"r{k}",) if k < 3 else ())) for k, t in enumerate(times)]
+    t2 = [TrackState(t, 2, "confirmed", (0.0, 900.0, 50.0), (0.0, 0.0, 0.0), cov, ()) for t in times]
+    assert label_tracks(t1, dets, truth)[1] == ("D1", "drone", "ATTACK_VECTOR")  # plurality of detections
+    by_pos = label_tracks_by_position(t1 + t2, truth, cutoff_m=50.0)
+    assert by_pos[1] == ("B1", "bird", None)
+    assert by_pos[2] == (None, "clutter", None)

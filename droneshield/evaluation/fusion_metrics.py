@@ -62,6 +62,7 @@ __all__ = [
     "evaluate_assessments",
     "evaluate_scores",
     "label_tracks",
+    "label_tracks_by_position",
     "make_trackset",
     "markdown_table",
     "mcnemar",
@@ -202,6 +203,60 @@ def label_tracks(tracks: Iterable, detections: Iterable, truth: Iterable) -> dic
             out[track] = (None, "clutter", None)
             continue
         tid = max(sorted(t for t in c if t is not None and info.get(t, (None, None))[0] == kind), key=lambda t: c[t])
+        out[track] = (tid, kind, info.get(tid, (None, None))[1])
+    return out
+
+
+def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float = 50.0,
+                             ) -> dict[Any, tuple[str | None, str | None, str | None]]:
+    """Track id -> (truth id, kind, intent) of the object the track *follows*.
+
+    At each of the track's confirmed snapshots the nearest truth object (truth
+    interpolated to the snapshot time, ENU m) within ``cutoff_m`` gets a vote (none
+    within: a vote for clutter). The track's kind is the kind with most votes (ties:
+    clutter last), its truth object the most-voted object of that kind. Unlike
+    :func:`label_tracks` (plurality of the detections used), a bird's track that the
+    tracker also hung drones' RF bearings on stays a bird track: the label says what
+    the track localises, whatever it was fed. A track hopping between swarm members
+    is still a drone track.
+    """
+    from .tracking_metrics import TruthTable
+
+    truth = list(truth)
+    table = TruthTable.from_states(truth)
+    info: dict[str, tuple[str | None, str | None]] = {}
+    for st in truth:
+        kind0, intent0 = info.get(st.id, (None, None))
+        info[st.id] = (st.kind or kind0, st.intent or intent0)
+    by_track: dict[Any, list] = defaultdict(list)
+    for snap in tracks:
+        if snap.status == "confirmed":
+            by_track[snap.track].append(snap)
+    out = {}
+    for track, snaps in by_track.items():
+        t = np.array([float(x.t) for x in snaps])
+        pos = np.array([x.position for x in snaps], float)
+        X = table.at(t)[:, :, 0:3]  # (m, N, 3)
+        with np.errstate(invalid="ignore"):
+            d = np.linalg.norm(X - pos[:, None, :], axis=2)
+        d = np.where(np.isfinite(d), d, np.inf)
+        votes: Counter = Counter()
+        if d.shape[1]:
+            j = np.argmin(d, axis=1)
+            near = d[np.arange(len(t)), j] <= cutoff_m
+            for jj, ok in zip(j.tolist(), near.tolist()):
+                votes[str(table.ids[jj]) if ok else None] += 1
+        else:
+            votes[None] += len(t)
+        by_kind: Counter = Counter()
+        for tid, n in votes.items():
+            by_kind["clutter" if tid is None else (info.get(tid, (None, None))[0] or "unknown")] += n
+        kind = max(sorted(by_kind), key=lambda k: (by_kind[k], k != "clutter"))
+        if kind == "clutter":
+            out[track] = (None, "clutter", None)
+            continue
+        tid = max(sorted(t_ for t_ in votes if t_ is not None and info.get(t_, (None, None))[0] == kind),
+                  key=lambda t_: votes[t_])
         out[track] = (tid, kind, info.get(tid, (None, None))[1])
     return out
 
