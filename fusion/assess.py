@@ -14,6 +14,8 @@ Swarm verdicts (optional) come as ``{track_id: verdict}`` or a callable
 """
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -65,7 +67,15 @@ def assess_tracks(
     """
     cfg = evidence_config or EvidenceConfig()
     detections = list(detections)
-    tracks = sorted(tracks, key=lambda s: float(s.t))
+    tracks = list(tracks)
+    # A deletion record ends its track after the track's last snapshot, whatever time it carries
+    # (a tracker stamps it with the last update; a coasted report may come later).
+    last_t: dict = {}
+    for s in tracks:
+        if s.status != "deleted":
+            last_t[s.track] = max(last_t.get(s.track, -math.inf), float(s.t))
+    tracks = sorted(tracks, key=lambda s: (max(float(s.t), last_t.get(s.track, -math.inf)), 1)
+                    if s.status == "deleted" else (float(s.t), 0))
     # Posterior association probabilities (JPDA marginals) over all tracks: a bearing shared by two
     # tracks counts half for each (evidence.association_weights).
     beta = association_weights(site, tracks, detections, cfg) if cfg.soft_association else None

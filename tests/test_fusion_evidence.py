@@ -277,3 +277,20 @@ def test_shared_bearings_halve_the_rf_evidence_of_a_track_on_a_drones_ray():
     assert last_bird(soft).rf == pytest.approx(0.9 * n_soft / 10.0, rel=1e-3)  # counts are rounded to 1e-3
     # The drone track, given nothing by the tracker, collects the other half.
     assert [e for e in soft if e.track == 2][-1].rf == pytest.approx(last_bird(soft).rf, abs=0.03)
+
+
+def test_a_deletion_record_stamped_before_a_later_snapshot_still_ends_the_track_last():
+    # A tracker stamps a deletion with the track's last update; a coasted report of a later
+    # scan can carry a later time. The track must not be forgotten and re-born in between
+    # (a second "first" alert inside the dwell time).
+    site = _site()
+    snaps, dets = _flight((0, 1200, 80), (0, -15, 0), n=12, dets_per_step=[_rf(0.95)])
+    last = snaps[-1]
+    ended = [*snaps, replace(last, t=last.t - 1.5, status="deleted", detections=())]
+    events = []
+    rows = assess_tracks(site, ended, dets, events=events)
+    assert len(rows) == 12
+    assert sum(e.previous is None for e in events) <= 1
+    # ... and a track that really ends early (deleted, then no snapshot) stops being assessed.
+    early = [*snaps[:5], replace(snaps[4], status="deleted", detections=())]
+    assert len(assess_tracks(site, early, dets)) == 5

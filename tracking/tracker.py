@@ -1064,7 +1064,8 @@ class Tracker:
         if coast == "range":  # only misses by a sensor that locates the track alone
             coast = self._sensors[scan.sensor].type in _LOCALISING
         if emit and coast and missed is not None and len(missed) == len(c["id"]):
-            cst = np.flatnonzero(conf & ~kill & missed & (c["t_hit"] != t))
+            # (not a track this scan removes: deleted, or dropped as another track's duplicate)
+            cst = np.flatnonzero(conf & ~kill & ~drop & missed & (c["t_hit"] != t))
             if len(cst):
                 cols = {**c, **pred, "t": np.full(len(c["id"]), t)}
                 self._emit.extend(self._snapshots(cols, cst, None))
