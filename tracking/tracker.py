@@ -1048,7 +1048,7 @@ class Tracker:
             self.stats["deleted_vague"] += int(np.sum(vague[k]))
         drop |= self._duplicates(kill | drop)
         # Snapshots of confirmed tracks updated by this scan.
-        upd = np.flatnonzero(conf & ~kill & (c["t_hit"] == t))
+        upd = np.flatnonzero(conf & ~kill & ~drop & (c["t_hit"] == t))
         if emit and len(upd):
             self._emit.extend(self._snapshots(c, upd, self._used_ids))
         # ... and of confirmed tracks this scan covered but did not detect: a miss is an
