@@ -184,27 +184,13 @@ def label_tracks(tracks: Iterable, detections: Iterable, truth: Iterable) -> dic
     intent labels the threat task). A clutter plurality -> (None, "clutter", None).
     """
     det_truth = {str(d.id): d.extra.get("truth_id") for d in detections}
-    info: dict[str, tuple[str | None, str | None]] = {}
-    for s in truth:
-        kind0, intent0 = info.get(s.id, (None, None))
-        info[s.id] = (s.kind or kind0, s.intent or intent0)
+    info = _truth_info(truth)
     votes: dict[Any, Counter] = defaultdict(Counter)
     for snap in tracks:
         for i in snap.detections:
             tid = det_truth.get(str(i))
             votes[snap.track][None if tid is None else str(tid)] += 1
-    out = {}
-    for track, c in votes.items():
-        by_kind: Counter = Counter()
-        for tid, n in c.items():
-            by_kind["clutter" if tid is None else (info.get(tid, (None, None))[0] or "unknown")] += n
-        kind = max(sorted(by_kind), key=lambda k: (by_kind[k], k == "clutter"))
-        if kind == "clutter":
-            out[track] = (None, "clutter", None)
-            continue
-        tid = max(sorted(t for t in c if t is not None and info.get(t, (None, None))[0] == kind), key=lambda t: c[t])
-        out[track] = (tid, kind, info.get(tid, (None, None))[1])
-    return out
+    return {track: _label_from_votes(c, info, clutter_wins_ties=True) for track, c in votes.items()}
 
 
 def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float = 50.0,
@@ -224,10 +210,7 @@ def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float 
 
     truth = list(truth)
     table = TruthTable.from_states(truth)
-    info: dict[str, tuple[str | None, str | None]] = {}
-    for st in truth:
-        kind0, intent0 = info.get(st.id, (None, None))
-        info[st.id] = (st.kind or kind0, st.intent or intent0)
+    info = _truth_info(truth)
     by_track: dict[Any, list] = defaultdict(list)
     for snap in tracks:
         if snap.status == "confirmed":
@@ -248,17 +231,30 @@ def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float 
                 votes[str(table.ids[jj]) if ok else None] += 1
         else:
             votes[None] += len(t)
-        by_kind: Counter = Counter()
-        for tid, n in votes.items():
-            by_kind["clutter" if tid is None else (info.get(tid, (None, None))[0] or "unknown")] += n
-        kind = max(sorted(by_kind), key=lambda k: (by_kind[k], k != "clutter"))
-        if kind == "clutter":
-            out[track] = (None, "clutter", None)
-            continue
-        tid = max(sorted(t_ for t_ in votes if t_ is not None and info.get(t_, (None, None))[0] == kind),
-                  key=lambda t_: votes[t_])
-        out[track] = (tid, kind, info.get(tid, (None, None))[1])
+        out[track] = _label_from_votes(votes, info, clutter_wins_ties=False)
     return out
+
+
+def _truth_info(truth: Iterable) -> dict[str, tuple[str | None, str | None]]:
+    """Truth id -> (kind, intent), the last non-empty value of each over the rows."""
+    info: dict[str, tuple[str | None, str | None]] = {}
+    for st in truth:
+        kind0, intent0 = info.get(st.id, (None, None))
+        info[st.id] = (st.kind or kind0, st.intent or intent0)
+    return info
+
+
+def _label_from_votes(votes: Counter, info: Mapping, clutter_wins_ties: bool) -> tuple[str | None, str | None, str | None]:
+    """(truth id, kind, intent) from votes {truth id or None (clutter): count}: the kind with most
+    votes, then its most-voted object."""
+    by_kind: Counter = Counter()
+    for tid, n in votes.items():
+        by_kind["clutter" if tid is None else (info.get(tid, (None, None))[0] or "unknown")] += n
+    kind = max(sorted(by_kind), key=lambda k: (by_kind[k], (k == "clutter") == clutter_wins_ties))
+    if kind == "clutter":
+        return (None, "clutter", None)
+    tid = max(sorted(t for t in votes if t is not None and info.get(t, (None, None))[0] == kind), key=lambda t: votes[t])
+    return (tid, kind, info.get(tid, (None, None))[1])
 
 
 def make_trackset(assessments, labels: Mapping[Any, tuple], task: str = "detection",
