@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 from scipy.special import ndtr
 from droneshield.core.types import Detection, Site, TrackState
-from droneshield.tracking.measurements import DRONE_SIZE_M, measurement_for
+from droneshield.tracking.measurements import DRONE_SIZE_M, measurement_for, range_beyond_sensor
 
 __all__ = [
     "DRONE_CLASSES",
@@ -291,11 +291,8 @@ def _detect_weight_uncertain(sensor, pos: np.ndarray, P_pos: np.ndarray, config:
     expectation model whose 50 % range depends on ambient noise the site may not state, so it
     is not used to rule a source out.
     """
-    rel = pos - sensor.position_array
-    rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
-    u = rel / np.maximum(rng_m, 1e-9)[:, None]
-    sig = np.sqrt(np.maximum(np.einsum("mi,mij,mj->m", u, P_pos, u), 1e-12))
-    w = ndtr((sensor.max_range_m - rng_m) / sig)
+    excess, sig = range_beyond_sensor(pos, P_pos, sensor.position_array, sensor.max_range_m)
+    w = ndtr(-excess / np.maximum(sig, 1e-6))
     if sensor.type == "camera" and sensor.intrinsics is not None and sensor.orientation is not None:
         cam = camera if camera is not None else sensor.camera_model()
         uv, in_front = cam.project(pos)

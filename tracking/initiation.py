@@ -55,6 +55,7 @@ from droneshield.core.types import Detection, Sensor, Site
 from scipy.stats import chi2
 
 from .config import DEFAULT_INIT, register
+from .measurements import range_beyond_sensor
 
 __all__ = [
     "PASSIVE_TYPES",
@@ -658,10 +659,8 @@ class AutoInitiator:
         """
         k = float(np.sqrt(chi2.ppf(self.p["consistency_probability"], 1)))
         for s in np.unique(sensors):
-            rel = x[:3] - self._pos[s]
-            r = float(np.linalg.norm(rel))
-            u = rel / max(r, 1e-9)
-            if r - self._maxr[s] > k * float(np.sqrt(max(u @ P[:3, :3] @ u, 0.0))):
+            excess, sig = range_beyond_sensor(x[None, :3], P[None, :3, :3], self._pos[s], self._maxr[s])
+            if excess[0] > k * sig[0]:
                 return False
         return True
 

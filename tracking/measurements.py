@@ -57,6 +57,7 @@ __all__ = [
     "measurement_for",
     "bbox_size_for",
     "drone_size_m",
+    "range_beyond_sensor",
 ]
 
 #: Horizontal range (m) below which the azimuth Jacobian is evaluated at this range.
@@ -734,3 +735,18 @@ def bbox_size_for(
         sensor.camera_model(), sizes, meas, _sigma_column(sensor, sel, "sigma_px"), relative_sigma=relative_sigma
     )
     return model, meas[:, None], mask
+
+
+def range_beyond_sensor(pos_m, P_pos_m2, sensor_pos_m, max_range_m: float):
+    """How far points lie beyond a sensor's range, and their range uncertainty.
+
+    ``pos_m`` (n, 3) ENU m, ``P_pos_m2`` (n, 3, 3) m^2, ``sensor_pos_m`` (3,) ENU m.
+    Returns ``(excess_m, sigma_r_m)``, each (n,): range minus ``max_range_m`` (negative
+    inside) and the 1-sigma of the range along the line of sight u, sqrt(u^T P u).
+    Used to decide whether a track can be the source of a sensor's report.
+    """
+    rel = np.asarray(pos_m, float) - np.asarray(sensor_pos_m, float)
+    rng = np.linalg.norm(rel, axis=1)
+    u = rel / np.maximum(rng, 1e-9)[:, None]
+    sig = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u, np.asarray(P_pos_m2, float), u), 0.0))
+    return rng - float(max_range_m), sig

@@ -53,6 +53,7 @@ from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_
 from .config import TrackerConfig, load_tracker_config, resolve
 from .filters import cholesky_with_jitter
 from .initiation import NewTrack
+from .measurements import range_beyond_sensor
 from .scoring import (
     CONFIRMED,
     DELETED,
@@ -781,9 +782,8 @@ class Tracker:
         # alarm's elevation from far outside the array's reach.
         reachable = np.ones(N, bool)
         if cfg.gate_coverage and P6 is not None and N:
-            u = rel / np.maximum(rng, 1e-9)[:, None]
-            sig_r = np.sqrt(np.maximum(np.einsum("ni,nij,nj->n", u, P6[:, :3, :3], u), 0.0))
-            reachable = rng - sensor.max_range_m <= np.sqrt(chi2_gate(1, float(cfg.gate_probability))) * sig_r
+            excess, sig_r = range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array, sensor.max_range_m)
+            reachable = excess <= np.sqrt(chi2_gate(1, float(cfg.gate_probability))) * sig_r
         if sensor.type == "camera":
             cam = sensor.camera_model()
             uv, front = cam.project(x6[:, :3])
@@ -1009,8 +1009,7 @@ class Tracker:
         # A track that left the coverage of every sensor (margin 1.5x) cannot be updated again.
         x6_all, P6_all = self._est.mean_cov({k: c[k] for k in self._est.columns()})
         pos = x6_all[:, :3]
-        dist = np.linalg.norm(pos[:, None, :] - self._sensor_pos[None], axis=2)
-        outside = ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+        outside = self._beyond_every_sensor(pos)
         # A track whose horizontal position is this uncertain no longer locates anything.
         # Largest eigenvalue of the 2x2 horizontal covariance, in closed form.
         lam_max = _horizontal_var_max(P6_all)
@@ -1169,6 +1168,11 @@ class Tracker:
         keep = ~mask
         self._cols = {name: v[keep] for name, v in c.items()}
 
+    def _beyond_every_sensor(self, pos_m: np.ndarray) -> np.ndarray:
+        """Bool (n,): ENU points (n, 3) farther than 1.5x the range of every sensor (no sensor can update them)."""
+        dist = np.linalg.norm(pos_m[:, None, :] - self._sensor_pos[None], axis=2)
+        return ~np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+
     def _add_tracks(self, born: Sequence[NewTrack]):
         # A birth that _confirm_and_delete would drop as "outside" (beyond 1.5x the range
         # of every sensor), or whose covariance is not a covariance (non-finite, not
@@ -1180,8 +1184,7 @@ class Tracker:
         P_all = np.array([b.P for b in born], float).reshape(len(born), 6, 6)
         x_all = np.array([b.x for b in born], float).reshape(len(born), 6)
         good = np.all(np.isfinite(P_all.reshape(len(born), -1)), axis=1) & np.all(np.isfinite(x_all), axis=1)
-        dist = np.linalg.norm(np.where(good[:, None], x_all[:, :3], 0.0)[:, None, :] - self._sensor_pos[None], axis=2)
-        good &= np.any(dist <= 1.5 * self._sensor_range[None], axis=1)
+        good &= ~self._beyond_every_sensor(np.where(good[:, None], x_all[:, :3], 0.0))
         if good.any():
             sym = 0.5 * (P_all[good] + np.swapaxes(P_all[good], -1, -2))
             good[good] = np.linalg.eigvalsh(sym)[:, 0] > 0.0
