@@ -71,13 +71,19 @@ def test_missing_detection_ids_and_deleted_tracks_are_handled():
     assert fl.track_ids == [2]
 
 
-def test_rows_older_than_the_track_are_skipped_with_a_message():
+def _fed(duration_s, seed, n_rows):
+    """A fixed-lag smoother fed the first ``n_rows`` rows of a passive recording, row by row."""
     site = passive_site(rf_el=True)
-    dets, _X, rows = recording(site, duration_s=6.0, seed=3)
+    dets, _X, rows = recording(site, duration_s=duration_s, seed=seed)
     fl = FixedLagSmoother(site)
     by_id = {d.id: d for d in dets}
-    for r in rows[:10]:
+    for r in rows[:n_rows]:
         fl.update([r], [by_id[i] for i in r.detections])
+    return fl, rows, by_id
+
+
+def test_rows_older_than_the_track_are_skipped_with_a_message():
+    fl, rows, by_id = _fed(6.0, 3, 10)
     n = len(fl.window(1))
     fl.update([rows[2]], [by_id[i] for i in rows[2].detections])
     assert any("older than the track's last row" in str(i) for i in fl.issues)
@@ -85,12 +91,7 @@ def test_rows_older_than_the_track_are_skipped_with_a_message():
 
 
 def test_a_detection_its_model_cannot_use_is_reported_and_the_scan_still_smoothed():
-    site = passive_site(rf_el=True)
-    dets, _X, rows = recording(site, duration_s=4.0, seed=4)
-    fl = FixedLagSmoother(site)
-    by_id = {d.id: d for d in dets}
-    for r in rows[:6]:
-        fl.update([r], [by_id[i] for i in r.detections])
+    fl, rows, by_id = _fed(4.0, 4, 6)
     bad = replace(by_id[rows[6].detections[0]], az_deg=None)
     out = fl.update([rows[6]], [bad])
     assert len(out) == 1 and any("lacks" in str(i) for i in fl.issues)
