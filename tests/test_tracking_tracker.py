@@ -770,3 +770,57 @@ def test_a_birth_whose_covariance_is_not_positive_definite_is_not_added():
     assert tracker.n_tracks == 1 and tracker.stats["rejected_births"] == 1
     P = tracker._est.mean_cov({k: tracker._cols[k] for k in tracker._est.columns()})[1]
     assert np.all(np.linalg.eigvalsh(P) > 0)
+
+
+def _cohort(targets, seed=11, **init):
+    # One radar (pd 1, 1 deg / 5 m: 12 m cross-range at 700 m), scans at t = 0 and 1 s.
+    # After the first scan every drone has a young track with the population prior; the
+    # cohort update is then run for the second scan, before its association.
+    from droneshield.core.types import Sensor
+
+    site = Site(sensors=(Sensor("r1", "radar", (0.0, 0.0, 0.0), sigma_az_deg=1.0, sigma_el_deg=1.0,
+                                sigma_range_m=5.0, p_detect=1.0, clutter_per_scan=0.0, max_range_m=3000.0),))
+    dets = simulate(site, targets, 2.0, offsets=[0.0], seed=seed)
+    tracker = Tracker(site, init=init)
+    first, second = by_time(dets)
+    tracker.process(first)
+    assert tracker.n_tracks == len(targets)
+    tracker._cohort_velocity(1.0, site.sensors[0], second)
+    xn, Pn = tracker._est.mean_cov({k: tracker._cols[k] for k in tracker._est.columns()})
+    return tracker, xn, Pn
+
+
+def test_a_young_formation_takes_its_common_velocity_before_its_second_scan_is_associated():
+    # Six drones 20 m apart (two rows of three), 10 m/s east, 700 m out: each one's first
+    # gate holds its neighbours' reports. Their common velocity, estimated from the two
+    # scans without deciding which report is whose, becomes each member's prior: it holds
+    # the truth within its 99.9 % ellipsoid and is tighter than the population prior.
+    v = np.array([10.0, 0.0, 0.0])
+    targets = [((700.0 + 20.0 * i, 20.0 * j, 100.0), tuple(v)) for i in range(3) for j in range(2)]
+    tracker, xn, Pn = _cohort(targets)
+    assert tracker.stats["cohort_velocity"] == len(targets)
+    for k in range(len(targets)):
+        e = xn[k, 3:] - v
+        assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)
+        # horizontal variance at most half the population prior's (20^2 per axis); the
+        # cross-range axis stays the wider (12 m reports, 20 m spacing: ambiguous pairs
+        # inform less, Louis' missing information)
+        assert np.trace(Pn[k, 3:5, 3:5]) < 0.5 * 2 * 20.0**2
+        assert Pn[k, 3, 3] < Pn[k, 4, 4]
+    # The rule off: every track keeps the population prior N(0, diag(20^2, 20^2, 5^2)).
+    off, xo, Po = _cohort(targets, cohort_velocity=False)
+    assert off.stats["cohort_velocity"] == 0
+    assert np.allclose(xo[:, 3:], 0.0) and np.allclose(np.diagonal(Po, axis1=1, axis2=2)[:, 3:], [20.0**2, 20.0**2, 5.0**2])
+
+
+def test_a_young_crowd_flying_different_velocities_keeps_priors_that_hold_each_drone():
+    # Five drones within 50 m of each other but flying apart at 10 m/s (a crowd, not a
+    # formation): the members' displacement velocities scatter beyond their noise, so the
+    # prior each gets (if any) is wide enough to hold its own velocity.
+    dirs = [(10.0, 0.0, 0.0), (-10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, -10.0, 0.0), (7.0, 7.0, 0.0)]
+    targets = [((700.0 + 20.0 * (k % 3), 20.0 * (k // 3), 100.0), d) for k, d in enumerate(dirs)]
+    tracker, xn, Pn = _cohort(targets)
+    assert tracker.stats["cohort_velocity"] == len(targets)
+    for k, d in enumerate(dirs):
+        e = xn[k, 3:] - np.array(d)
+        assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)

@@ -122,6 +122,12 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "group_radius_m": 50.0,
     "group_min_tracks": 3,
     "formation_sigma_mps": 0.5,
+    # Tracks whose velocity is still the prior's (at most one radar/ADS-B report), a
+    # cohort of at least group_min_tracks + 1 within group_radius_m of each other: before
+    # a radar/ADS-B scan is associated, their common velocity is estimated from the scan's
+    # reports without deciding which member made which (EM of a common translation) and
+    # becomes each member's velocity prior (see Tracker._cohort_velocity). False disables.
+    "cohort_velocity": True,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # Test a further sensor's azimuth against the pair intersection's covariance projected

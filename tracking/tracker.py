@@ -52,7 +52,7 @@ from droneshield.core.types import Detection, Site, TrackState
 from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
 from .filters import cholesky_with_jitter
-from .initiation import NewTrack
+from .initiation import NewTrack, single_point
 from .measurements import range_beyond_sensor
 from .scoring import (
     CONFIRMED,
@@ -273,7 +273,7 @@ class Tracker:
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
-             "formation_updates": 0, "jittered_innovations": 0, "rejected_births": 0}
+             "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -295,6 +295,7 @@ class Tracker:
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
+            p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
         )
         return cols
 
@@ -602,6 +603,7 @@ class Tracker:
         in_conf_gate = np.zeros(M, bool)
         updated = np.zeros(N, bool)
         if N:
+            self._cohort_velocity(t, sensor, dets)
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
             self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"])
@@ -724,6 +726,246 @@ class Tracker:
                 born = []
             if born:
                 self._add_tracks(born)
+
+    def _cohort_velocity(self, t: float, sensor, dets):
+        r"""Common velocity of a cohort of tracks whose velocities are still the prior (in place).
+
+        A single radar/ADS-B report (or a first triangulation) carries no velocity, so a
+        track starts with the population prior :math:`N(0, P_0)`, :math:`P_0 =
+        \mathrm{diag}(\sigma_v^2, \sigma_v^2, \sigma_{v,z}^2)` (``init.velocity_sigma_mps``,
+        ``velocity_sigma_vertical_mps``), and its next report is associated under that
+        prior. Inside a formation (members 20 m apart, a 10 m/s group, cross-range sigma
+        12 m) every member's first gate then holds its neighbours' reports, which report
+        goes to which young track is decided by the noise, and a wrong pairing gives a
+        wrong velocity on which the track slides onto a neighbour. The reports of drones
+        flying together move as a set, though: whichever member made which, this scan's
+        reports are the members' birth reports shifted by :math:`v\,\Delta t`. So before
+        a radar/ADS-B scan is associated, the cohort's common velocity is estimated
+        without deciding the association (registration of two point sets):
+
+        * cohort: the connected sets (links within ``init.group_radius_m``) of at least
+          ``init.group_min_tracks`` + 1 tracks with at most one localising report and a
+          horizontal velocity sigma still above half the prior's;
+        * model: member m's birth report :math:`p_m` (covariance :math:`R_{0,m}`, time
+          :math:`t_m`) and report j: :math:`z_j = p_m + v \Delta t_m + e`,
+          :math:`e \sim N(0, C_{mj} = R_{0,m} + R_j)`, or member m missed,
+          :math:`\kappa_m = \lambda_m (1 - P_D) / P_D` (:math:`\lambda_m` the clutter
+          density in ENU volume at the member);
+        * mode: the likelihood is multimodal (shifts by one spacing), so the start is the
+          best of the velocities pairing each member with each report (and 0), scored by
+          the best one-to-one assignment of reports to members plus the prior; then EM
+          (weights :math:`w_{mj} \propto N(z_j; p_m + v\Delta t_m, C_{mj})`, against
+          :math:`\kappa_m` for a miss; M-step the information-weighted least squares);
+        * identified only if no candidate outside the ``gate_probability`` chi-square gate
+          of the mode scores within :math:`\ln(P_G / (1 - P_G))` of it
+          (``stats["cohort_ambiguous"]`` counts the rest);
+        * each member's new prior is the *other* members' posterior :math:`N(m_{-i},
+          C_{-i} + \Sigma_\delta)` (its own report is not counted twice), with
+          :math:`C_{-i}^{-1}` the observed information (Louis: each member's complete-data
+          information less the variance of its pair scores under the weights, so an
+          ambiguous association informs less) plus :math:`P_0^{-1}`, :math:`m_{-i}` one
+          Newton step from the joint mode, and :math:`\Sigma_\delta = \sigma_f^2 I` +
+          the part of the sample covariance of the members' own displacement velocities
+          that their noise does not explain (a crowd that is not a formation keeps a wide
+          prior);
+        * that prior replaces :math:`N(0, P_0)` exactly: a velocity pseudo-measurement z of
+          information :math:`W = G^{-1} - P_0^{-1}` with :math:`W z = G^{-1} m_{-i}` on
+          every IMM mode (negative part of W clipped: where the cohort knows less than
+          the prior, the prior stays). ``stats["cohort_velocity"]`` counts the members.
+
+        Frame: ENU m, m/s. ``init.cohort_velocity: false`` disables.
+        """
+        ip = self.config.init
+        radius = float(ip["group_radius_m"])
+        need = int(ip["group_min_tracks"])
+        if radius <= 0 or not ip["cohort_velocity"] or sensor.type not in _LOCALISING:
+            return
+        c = self._cols
+        N = len(c["id"])
+        if N < need + 1 or not len(dets):
+            return
+        sv = float(ip["velocity_sigma_mps"])
+        svz = sv if ip["velocity_sigma_vertical_mps"] is None else float(ip["velocity_sigma_vertical_mps"])
+        cand0 = np.flatnonzero((c["group"] < 0) & (c["n_loc"] <= 1) & (c["t"] < t))
+        if len(cand0) < need + 1:
+            return
+        xn, Pn = self._est.mean_cov({k: c[k][cand0] for k in self._est.columns()})
+        # Velocity still the prior's: horizontal sigma above half the prior's on both axes.
+        unknown = np.minimum(Pn[:, 3, 3], Pn[:, 4, 4]) > 0.25 * sv**2
+        cand, xn, Pn = cand0[unknown], xn[unknown], Pn[unknown]
+        if len(cand) < need + 1:
+            return
+        from scipy.optimize import linear_sum_assignment
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        max_candidates = 64
+        pairs = cKDTree(xn[:, :3]).query_pairs(radius, output_type="ndarray")
+        if len(pairs) == 0:
+            return
+        n = len(cand)
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, label = connected_components(g, directed=False)
+        core = np.bincount(label)[label] >= need + 1
+        if not core.any():
+            return
+        # Report positions in ENU and their covariances (the single-point map).
+        zs, Rs = [], []
+        for d in dets:
+            try:
+                x, P = single_point(sensor, d, sv, self.site.origin)
+            except (ValueError, TypeError):
+                x, P = np.full(6, np.nan), np.eye(6)
+            zs.append(x[:3])
+            Rs.append(P[:3, :3])
+        Z, RZ = np.array(zs), np.array(Rs)
+        okz = np.all(np.isfinite(Z), axis=1)
+        if not okz.any():
+            return
+        Z, RZ = Z[okz], RZ[okz]
+        pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
+        lam_meas = float(self._clutter[sensor.id])
+        vmax = float(ip["max_speed_mps"])
+        P0 = np.diag([sv**2, sv**2, svz**2])
+        P0i = np.linalg.inv(P0)
+        sigma_f = float(ip["formation_sigma_mps"])
+        ztree = cKDTree(Z)
+        for lab in np.unique(label[core]):
+            mem = np.flatnonzero((label == lab) & core)
+            if len(mem) < need + 1:
+                continue
+            # Each member's birth report (position p0, covariance R0, at its birth time):
+            # this scan's report of it lies at p0 + v dt, whatever happened between (the
+            # updates since then may have taken other members' bearings).
+            rows_m = cand[mem]
+            dt = t - c["born"][rows_m]
+            if np.any(dt <= 0):
+                continue
+            a_m = c["p0"][rows_m]
+            B = dt[:, None, None] * np.eye(3)
+            Cp = c["R0"][rows_m]
+            p = xn[mem, :3] + xn[mem, 3:] * (t - c["t"][rows_m])[:, None]
+            reach = vmax * dt + 4.0 * np.sqrt(np.trace(Cp, axis1=1, axis2=2))
+            near = ztree.query_ball_point(p, reach)
+            js = np.unique(np.concatenate([np.asarray(h, np.int64) for h in near]))
+            if len(js) < need:
+                continue
+            D = Z[js][None, :, :] - a_m[:, None, :]  # (m, k, 3): = B v + noise
+            C = Cp[:, None] + RZ[js][None]  # (m, k, 3, 3)
+            Ci = np.linalg.inv(C)
+            BtCi = np.swapaxes(B, -1, -2)[:, None] @ Ci  # (m, k, 3, 3)
+            A = BtCi @ B[:, None]  # velocity information of a pair
+            BD = (BtCi @ D[..., None])[..., 0]
+            rng = np.linalg.norm(p - sensor.position_array, axis=1)
+            if sensor.type == "radar":
+                cos_el = np.maximum(np.hypot(*(p - sensor.position_array)[:, :2].T) / np.maximum(rng, 1.0), 1e-3)
+                lam = lam_meas / np.maximum(rng**2 * cos_el, 1.0)
+            else:
+                lam = np.full(len(mem), lam_meas)
+            kappa = lam * (1.0 - pd) / pd
+            logdet = np.linalg.slogdet(C)[1]
+
+            def loglik(vs):
+                # log p(reports | common velocity) + log prior, for each candidate velocity (n_v, 3).
+                y = D[None] - np.einsum("mij,vj->vmi", B, vs)[:, :, None, :]
+                q = np.einsum("vmki,mkij,vmkj->vmk", y, Ci, y)
+                lik = np.exp(-0.5 * (q + logdet[None]) - 1.5 * np.log(2.0 * np.pi))
+                return (np.log(lik.sum(axis=2) + kappa[None]).sum(axis=1)
+                        - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)), lik
+            # The likelihood of a common velocity is multimodal (a lattice of shifts by one
+            # spacing): start from the best of the velocities that pair each member with
+            # each report (and zero), at the posterior mode over them, then refine by EM.
+            cands = np.linalg.solve(np.broadcast_to(B[:, None], A.shape), D[..., None])[..., 0].reshape(-1, 3)
+            cands = np.vstack([np.zeros((1, 3)), cands[np.all(np.abs(cands) <= vmax, axis=1)]])
+            # Each report comes from at most one member: score a candidate by its best
+            # one-to-one assignment (log-likelihood ratio of a pair against a miss), for the
+            # best max_candidates by the cheaper score that lets members share reports.
+            if len(cands) > max_candidates:
+                cands = cands[np.argsort(-loglik(cands)[0], kind="stable")[:max_candidates]]
+
+            def assigned_score(vs):
+                _, liks = loglik(vs)
+                gain = np.log(np.maximum(liks, 1e-300)) - np.log(kappa)[None, :, None]
+                out = np.empty(len(vs))
+                for q in range(len(vs)):
+                    r_, c_ = linear_sum_assignment(-np.maximum(gain[q], 0.0))
+                    out[q] = np.maximum(gain[q][r_, c_], 0.0).sum()
+                return out - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)
+
+            score = assigned_score(cands)
+            v = cands[int(np.argmax(score))]
+            for it in range(10):
+                _, lik = loglik(v[None])
+                lik = lik[0]
+                w = lik / (lik.sum(axis=1, keepdims=True) + kappa[:, None])
+                # M-step: information-weighted least squares of the common velocity.
+                Im = np.einsum("mk,mkij->mij", w, A)
+                bm = np.einsum("mk,mki->mi", w, BD)
+                I_all, b_all = Im.sum(0), bm.sum(0)
+                v_new = np.linalg.solve(I_all + P0i, b_all)
+                if np.max(np.abs(v_new - v)) < 1e-3:
+                    v = v_new
+                    break
+                v = v_new
+            # Identified only if no distinct velocity (outside the gate of the estimate's
+            # covariance) explains the reports nearly as well: posterior odds of the best
+            # mode against any rival at least gate_probability / (1 - gate_probability).
+            gp = float(self.config.gate_probability)
+            Cv_all = np.linalg.inv(I_all + P0i)
+            dv = cands - v
+            far = np.einsum("vi,ij,vj->v", dv, np.linalg.inv(Cv_all), dv) > chi2_gate(3, gp)
+            best = assigned_score(v[None])[0]
+            if far.any() and np.max(score[far]) > best - np.log(gp / (1.0 - gp)):
+                self.stats["cohort_ambiguous"] += 1
+                continue
+            wsum = w.sum(axis=1)
+            has = wsum > 0.5  # members whose report this scan most likely holds
+            if has.sum() < need + 1:
+                continue
+            # Members' own displacement velocities and their noise: the spread not explained by noise.
+            Im_h, bm_h = Im[has], bm[has]
+            u = np.linalg.solve(Im_h, bm_h[..., None])[..., 0]
+            Cu = np.linalg.inv(Im_h)
+            Su = np.cov(u.T, bias=False).reshape(3, 3) - Cu.mean(axis=0)
+            ev, evec = np.linalg.eigh(0.5 * (Su + Su.T))
+            spread = (evec * np.maximum(ev, 0.0)) @ evec.T + sigma_f**2 * np.eye(3)
+            # Pair scores (gradients of the pair log-likelihood at v) and their spread.
+            sc_mj = BD - (A @ v)  # (m, k, 3)
+            sbar = np.einsum("mk,mki->mi", w, sc_mj)
+            Iobs_m = Im - (np.einsum("mk,mki,mkj->mij", w, sc_mj, sc_mj) - sbar[:, :, None] * sbar[:, None, :])
+            I_obs = Iobs_m.sum(0)
+            for a in range(len(mem)):
+                # The others' posterior of the common velocity (population prior included),
+                # widened by the members' spread about it: this member's new prior N(m_o, G).
+                # Information observed, not complete-data: the association is not known, so
+                # each member's information loses the variance of its pair scores under the
+                # association weights (Louis' missing information); one Newton step from the
+                # joint mode v drops the member's own score.
+                Io = I_obs - Iobs_m[a] + P0i
+                eo, evo = np.linalg.eigh(0.5 * (Io + Io.T))
+                Cv_o = (evo / np.maximum(eo, 1.0 / (vmax**2))) @ evo.T
+                m_o = v - Cv_o @ sbar[a]
+                G = Cv_o + spread
+                Gi = np.linalg.inv(G)
+                # It replaces the population prior N(0, P0) the track holds: a pseudo-
+                # measurement z of information W = G^-1 - P0^-1 with W z = G^-1 m_o (the
+                # negative part of W clipped: where the cohort knows less than the prior,
+                # e.g. vertically at long range, the prior stays).
+                ew, evw = np.linalg.eigh(0.5 * (Gi - P0i + (Gi - P0i).T))
+                keep = ew > 1e-12 * max(float(ew[-1]), 1e-300)
+                if not keep.any() or ew[-1] <= 0.0:
+                    continue
+                W = (evw[:, keep] * ew[keep]) @ evw[:, keep].T
+                v_o = (evw[:, keep] / ew[keep]) @ (evw[:, keep].T @ (Gi @ m_o))
+                row = cand[mem[a]]
+                x, P = c["x"][row], c["P"][row]  # (M, d) / (M, d, d) for an IMM, else (d,) / (d, d)
+                # Information-form gain (W may be singular): K = P H^T (I + W H P H^T)^-1 W.
+                K = P[..., :, 3:6] @ np.linalg.solve(np.eye(3) + W @ P[..., 3:6, 3:6], np.broadcast_to(W, P[..., 3:6, 3:6].shape))
+                x = x + (K @ (v_o - x[..., 3:6])[..., None])[..., 0]
+                P = P - K @ P[..., 3:6, :]
+                c["x"][row], c["P"][row] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
+                self.stats["cohort_velocity"] += 1
 
     def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray):
         """Height of tracks that only azimuth-only sensors have seen: an Ornstein–Uhlenbeck
@@ -1226,6 +1468,9 @@ class Tracker:
             n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
             rmask=np.zeros(k, np.uint64),
             var0=_horizontal_var_max(P6),
+            # The birth position and its covariance (Tracker._cohort_velocity).
+            p0=np.array([b.x[:3] for b in born], float).reshape(k, 3),
+            R0=np.array([b.P[:3, :3] for b in born], float).reshape(k, 3, 3),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
