@@ -824,3 +824,30 @@ def test_a_young_crowd_flying_different_velocities_keeps_priors_that_hold_each_d
     for k, d in enumerate(dirs):
         e = xn[k, 3:] - np.array(d)
         assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)
+
+
+def test_a_young_column_whose_lead_is_missed_is_ambiguous_and_keeps_the_population_prior():
+    # Five drones 30 m apart along the radar's line of sight, closing at 10 m/s. With every
+    # report of the second scan their common velocity is identified; with the lead's report
+    # missing, the shift by one spacing back (-20 m/s: each member to the report of the one
+    # behind, the last one missed) explains as many reports as the truth (+10 m/s: the lead
+    # missed), so the cohort is left alone rather than given either velocity.
+    from droneshield.core.types import Sensor
+
+    site = Site(sensors=(Sensor("r1", "radar", (0.0, 0.0, 0.0), sigma_az_deg=1.0, sigma_el_deg=1.0,
+                                sigma_range_m=5.0, p_detect=1.0, clutter_per_scan=0.0, max_range_m=3000.0),))
+    targets = [((0.0, 300.0 + 30.0 * k, 100.0), (0.0, -10.0, 0.0)) for k in range(5)]
+    first, second = by_time(simulate(site, targets, 2.0, offsets=[0.0], seed=11))
+    lead = min(second, key=lambda d: d.range_m)
+    for reports, applied in ((second, True), ([d for d in second if d is not lead], False)):
+        tracker = Tracker(site)
+        tracker.process(first)
+        tracker._cohort_velocity(1.0, site.sensors[0], reports)
+        assert tracker.stats["cohort_velocity"] == (5 if applied else 0)
+        assert tracker.stats["cohort_ambiguous"] == (0 if applied else 1)
+        xn, Pn = tracker._est.mean_cov({k: tracker._cols[k] for k in tracker._est.columns()})
+        for k in range(5):
+            e = xn[k, 3:] - (0.0, -10.0, 0.0)
+            assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)
+        if not applied:
+            assert np.allclose(np.diagonal(Pn, axis1=1, axis2=2)[:, 3:], [20.0**2, 20.0**2, 5.0**2])
