@@ -1,5 +1,6 @@
 """`droneshield smooth`, `droneshield calibrate` and `droneshield track --smooth` on small files."""
 import json
+from collections import Counter
 from dataclasses import replace
 
 import numpy as np
@@ -93,7 +94,11 @@ def test_track_smooth_option_writes_smoothed_tracks(tmp_path):
     assert rc == 0 and rows
     live = [r for r in rows if r.status != "deleted"]
     assert live and all(r.extra.get("smoothed") for r in live)
-    assert all("q_segment_scales" in r.extra for r in live)  # the same default as `droneshield smooth`
+    # The same default as `droneshield smooth`: per-segment process-noise scales, for every track
+    # with a step to adapt (3 or more states); a shorter one gets the plain smoother's rows.
+    n_rows = Counter(r.track for r in live)
+    assert any(n >= 3 for n in n_rows.values())
+    assert all(("q_segment_scales" in r.extra) == (n_rows[r.track] >= 3) for r in live)
 
 
 def test_bad_options_are_usage_errors(tmp_path, capsys):

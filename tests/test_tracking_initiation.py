@@ -128,6 +128,23 @@ def test_radar_start_has_a_drones_vertical_velocity_prior():
     assert scores[5.0] > scores[20.0]
 
 
+def test_a_triangulated_start_has_a_drones_vertical_velocity_prior():
+    # Simultaneous azimuths of three sensors carry no velocity information and none on
+    # height: the triangulated start's velocity covariance is its prior, 20 m/s per
+    # horizontal axis and init.velocity_sigma_vertical_mps vertically (one vertical-speed
+    # prior for every kind of start), and its vertical rows are uncorrelated with the rest.
+    site = Site(sensors=(rf("a", (0, 0, 0)), rf("b", (1000, 0, 0)), rf("c", (400, 900, 0))))
+    truth = np.array([450.0, 350.0, 60.0])
+    rng = np.random.default_rng(0)
+    dets = [Detection(t=0.0, sensor=s.id, id=s.id, **observe(s, truth, np.zeros(3), 0.0, rng)) for s in site.sensors]
+    for sv in (5.0, 20.0):
+        _, P, _, _ = triangulate(site, dets, 0.0, x0=np.concatenate([truth + 30.0, np.zeros(3)]),
+                                 height_prior=(60.0, 150.0), velocity_sigma_vertical_mps=sv)
+        np.testing.assert_allclose(np.diag(P)[3:], [400.0, 400.0, sv**2], rtol=1e-9)
+        np.testing.assert_allclose(P[5, :5], 0.0, atol=1e-9)
+        np.testing.assert_allclose(P[2, 2], 150.0**2, rtol=1e-9)
+
+
 def test_three_azimuths_with_a_height_prior_leave_one_degree_of_freedom():
     # Azimuths do not depend on height: three of them fix 2 horizontal coordinates and
     # the height comes from its prior, so the tuple's chi-square has 3 + 3 + 1 - 6 = 1 dof

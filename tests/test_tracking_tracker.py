@@ -546,6 +546,19 @@ def test_the_unobserved_height_of_an_azimuth_only_track_stays_within_its_prior()
     assert np.sqrt(s.covariance_array[2, 2]) > 2.0 * 150.0
 
 
+def test_the_vertical_velocity_of_an_azimuth_only_track_reverts_to_the_drones_vertical_prior():
+    # Azimuths say nothing about height or climb rate, so the track's vertical velocity is
+    # known only through the population prior. Drones climb and descend at a few m/s: the
+    # reversion keeps its sigma at init.velocity_sigma_vertical_mps (5 m/s, the same prior
+    # as a radar start's), not at the 20 m/s of a horizontal axis (what it reverts to with
+    # that key null).
+    for sv, expect in ((5.0, 5.0), (None, 20.0)):
+        tracker, _ = _far_run(1, 60.0, init={"velocity_sigma_vertical_mps": sv})
+        (s,) = tracker.tracks("all")
+        assert abs(s.velocity[2]) < 1e-6
+        assert abs(np.sqrt(s.covariance_array[5, 5]) - expect) <= 0.1 * expect
+
+
 def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
     # An acoustic array reaching 1000 m reports, every 0.2 s, the far drone's azimuth with
     # an elevation putting it 400 m up (what a false alarm on that bearing does): the drone

@@ -105,7 +105,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     "height_reversion_s": 5.0,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
-    # ... and of its vertical component (m/s; None: velocity_sigma_mps) for single-point starts.
+    # ... and of its vertical component (m/s; None: velocity_sigma_mps): drones climb and descend at a
+    # few m/s. Used by every start (single-point, triangulated, range-parameterised) and as the
+    # vertical velocity the height reversion of azimuth-only tracks reverts to.
     "velocity_sigma_vertical_mps": 5.0,
     # A detection inside a confirmed track's gate that no track took: "never" starts no track
     # (taken as a second report of that target); "resolved" starts one from a range-measuring

@@ -186,6 +186,7 @@ def triangulate(
     height_prior: tuple[float, float] | None = None,
     iterations: int = 10,
     velocity_prior_mps: Sequence[float] | None = None,
+    velocity_sigma_vertical_mps: float | None = None,
 ):
     """Least-squares intersection of lines of sight, by Gauss–Newton on the measurement models.
 
@@ -199,7 +200,9 @@ def triangulate(
     (angles wrapped). Acoustic detections use the emission-time model of
     :mod:`.measurements`. ``height_prior`` ``(u0_m, sigma_m)`` is added when
     given (azimuth-only sets leave the height unobservable); the velocity
-    prior's mean is ``velocity_prior_mps`` (ENU m/s, default zero).
+    prior's mean is ``velocity_prior_mps`` (ENU m/s, default zero), its sigma
+    ``velocity_sigma_mps`` per horizontal axis and ``velocity_sigma_vertical_mps``
+    (default the same) on the up axis.
 
     Returns ``(x, P, chi2_value, dof)``: the estimate, its covariance (inverse
     Gauss–Newton information, priors included), the cost at the solution
@@ -216,7 +219,8 @@ def triangulate(
         models.append((model, np.asarray(z, float).reshape(1, -1), _cv_transition(float(det.t) - t_ref_s)))
     x = np.zeros(6) if x0 is None else np.array(x0, float)
     prior_info = np.zeros((6, 6))
-    prior_info[3:, 3:] = np.eye(3) / velocity_sigma_mps**2
+    sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else float(velocity_sigma_vertical_mps)
+    prior_info[3:, 3:] = np.diag([velocity_sigma_mps**-2, velocity_sigma_mps**-2, sv**-2])
     prior_mean = np.zeros(6)
     if velocity_prior_mps is not None:
         prior_mean[3:] = np.asarray(velocity_prior_mps, float)
@@ -572,6 +576,7 @@ class AutoInitiator:
                     t_s,
                     x0=x0,
                     velocity_sigma_mps=p["velocity_sigma_mps"],
+                    velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
                     height_prior=None if has_el else (p["height_prior_m"], p["height_sigma_m"]),
                 )
             except np.linalg.LinAlgError:
@@ -709,7 +714,8 @@ class AutoInitiator:
         east = np.array([np.cos(az), -np.sin(az), 0.0])  # horizontal cross-range direction
         for r in ranges:
             P = np.zeros((6, 6))
-            P[3:, 3:] = np.eye(3) * p["velocity_sigma_mps"] ** 2
+            sv = p["velocity_sigma_mps"] if p["velocity_sigma_vertical_mps"] is None else p["velocity_sigma_vertical_mps"]
+            P[3:, 3:] = np.diag([p["velocity_sigma_mps"] ** 2, p["velocity_sigma_mps"] ** 2, float(sv) ** 2])
             sig_along = 0.5 * r * (rho - 1.0)
             if has_el:
                 u = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])

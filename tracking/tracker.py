@@ -731,7 +731,8 @@ class Tracker:
 
         Azimuths say nothing about height, so such a track's height is known only through
         the prior ``init.height_prior_m`` +- ``height_sigma_m`` (vertical velocity: 0 +-
-        ``velocity_sigma_mps``); under the motion model's random walk alone its variance
+        ``velocity_sigma_vertical_mps``, a drone's climb rate; ``velocity_sigma_mps`` when
+        null); under the motion model's random walk alone its variance
         grows without bound (hundreds of metres after a minute), and an acoustic false
         alarm's elevation then gates it and lifts it kilometres. Drones fly within a
         bounded height band: exact OU discretisation over ``dt`` with time constant
@@ -754,7 +755,8 @@ class Tracker:
         shape = (len(sel),) + (1,) * (x.ndim - 2)  # broadcast over IMM modes
         ab = a.reshape(shape)
         for i, mean, sig in ((2, float(ip["height_prior_m"]), float(ip["height_sigma_m"])),
-                             (5, 0.0, float(ip["velocity_sigma_mps"]))):
+                             (5, 0.0, float(ip["velocity_sigma_mps"] if ip["velocity_sigma_vertical_mps"] is None
+                                            else ip["velocity_sigma_vertical_mps"]))):
             x[sel, ..., i] = mean + ab * (x[sel, ..., i] - mean)
             Ps = P[sel]
             Ps[..., i, :] *= ab[..., None]
