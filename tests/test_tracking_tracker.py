@@ -559,6 +559,38 @@ def test_the_vertical_velocity_of_an_azimuth_only_track_reverts_to_the_drones_ve
         assert abs(np.sqrt(s.covariance_array[5, 5]) - expect) <= 0.1 * expect
 
 
+def test_a_height_no_sensor_has_measured_for_a_while_reverts_to_the_prior():
+    # A drone 400 m from an acoustic array, tracked on RF azimuths: one array report whose
+    # elevation puts it 300 m up (what a false alarm on its bearing does) gates the track
+    # (its height sigma is the prior's 150 m) and lifts it. Only azimuths follow, so after
+    # init.height_memory_s (default: height_reversion_s, 5 s) without a height-measuring hit
+    # the height reverts to the prior like that of a track never measured: 30 s later
+    # (six time constants, a = e^-6) it is back at 60 m with the prior's sigma. With the
+    # memory off (-1) the one report holds the height up for good.
+    site = _three_rf_site(with_acoustic=True)
+    target = [((500.0, 300.0, 60.0), (2.0, 1.0, 0.0))]
+    ac = site.sensors[3]
+    rf_dets = [d for d in simulate(site, target, 40.0, period_s=0.5, seed=2, offsets=[0.0, 0.17, 0.33, 0.0])
+               if d.sensor != "ac1"]
+    p5 = np.asarray(target[0][0]) + 5.0 * np.asarray(target[0][1])
+    rel = p5 - ac.position_array
+    az = np.degrees(np.arctan2(rel[0], rel[1])) % 360.0
+    el = np.degrees(np.arctan2(300.0 - ac.position_array[2], np.hypot(rel[0], rel[1])))
+    dets = sorted(rf_dets + [Detection(t=5.0, sensor="ac1", id="ac-lift", az_deg=float(az), el_deg=float(el))],
+                  key=lambda d: (d.t, d.sensor))
+    for memory_s, back in ((None, True), (-1.0, False)):
+        tracker = Tracker(site, init={"height_memory_s": memory_s})
+        snaps = [s for b in by_time(dets) for s in tracker.process(b)]
+        lifted = [s for s in snaps if "ac1" in s.sensors]
+        assert lifted and lifted[0].position[2] > 200.0
+        (last,) = tracker.tracks("all")
+        if back:
+            assert abs(last.position[2] - 60.0) < 10.0
+            assert 150.0 <= np.sqrt(last.covariance_array[2, 2]) <= 1.1 * 150.0
+        else:
+            assert last.position[2] > 200.0
+
+
 def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
     # An acoustic array reaching 1000 m reports, every 0.2 s, the far drone's azimuth with
     # an elevation putting it 400 m up (what a false alarm on that bearing does): the drone

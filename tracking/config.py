@@ -103,6 +103,12 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # to the prior with this time constant (s), so the height variance stays bounded by the
     # prior's instead of growing without bound (0 disables; see Tracker._revert_unobserved_height).
     "height_reversion_s": 5.0,
+    # ... and so do passive tracks (no radar/ADS-B hit) whose last height-measuring hit
+    # (acoustic elevation, camera) is older than this (s; None: height_reversion_s, the
+    # prior's own memory; a negative value: only tracks never hit by such a sensor, as before).
+    # A single elevation report -- often an acoustic false alarm gating a track whose
+    # height is the prior's +-150 m -- otherwise fixes the height for good.
+    "height_memory_s": None,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
     # ... and of its vertical component (m/s; None: velocity_sigma_mps): drones climb and descend at a

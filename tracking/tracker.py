@@ -224,6 +224,7 @@ class Tracker:
         self._radar_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type == "radar")
         self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
         self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
+        self._localising_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type in _LOCALISING)
         # Sensors whose reports carry height information (elevation, range or position).
         self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
                                 if s.type in ("radar", "adsb", "camera") or s.measures_elevation)
@@ -295,6 +296,7 @@ class Tracker:
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
+            t_hgt=np.zeros(0),
         )
         return cols
 
@@ -604,7 +606,7 @@ class Tracker:
         if N:
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
-            self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"])
+            self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"], t - c["t_hgt"])
             x6, P6 = self._est.mean_cov(pred)
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
@@ -687,6 +689,8 @@ class Tracker:
             c["t"][updated] = t
             c["t_hit"][updated] = t
             c["smask"][updated] |= bit
+            if self._height_bits & (1 << si):
+                c["t_hgt"][updated] = t
             if sensor.type in _LOCALISING:
                 c["n_loc"][updated] += 1
             # Consecutive misses of a track: the fewest among the sensors that have seen it.
@@ -725,7 +729,7 @@ class Tracker:
             if born:
                 self._add_tracks(born)
 
-    def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray):
+    def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray, since_height_s=None):
         """Height of tracks that only azimuth-only sensors have seen: an Ornstein–Uhlenbeck
         reversion to the initiation prior, in place on the predicted columns.
 
@@ -741,13 +745,26 @@ class Tracker:
         .. math:: u' = u_0 + a (u - u_0),\\quad P' = A P A^T + (1 - a^2)\\,\\sigma_u^2 e_u e_u^T
 
         (and likewise the vertical velocity towards 0), so the variance tends to the
-        prior's instead of growing. Tracks with a height-measuring hit are left alone.
+        prior's instead of growing. Tracks with a height-measuring hit are left alone
+        while it is recent: a passive track (no radar/ADS-B hit) whose last elevation hit
+        is older than ``init.height_memory_s`` (``since_height_s``, s) reverts again. One
+        elevation report, often an acoustic false alarm that gated a track whose height
+        was the prior's (the array's clutter falls anywhere in elevation, the track's
+        predicted elevation spans tens of degrees, so the likelihood ratio cannot tell),
+        would otherwise hold the height hundreds of metres off for as long as only
+        azimuths follow; a real acoustic track is hit every scan and is left alone.
         """
         ip = self.config.init
         tau = float(ip["height_reversion_s"])
         if tau <= 0 or not len(smask):
             return
-        sel = np.flatnonzero((smask & np.uint64(self._height_bits)) == 0)
+        unobserved = (smask & np.uint64(self._height_bits)) == 0
+        mem = ip["height_memory_s"]
+        mem = tau if mem is None else float(mem)
+        if since_height_s is not None and mem >= 0:
+            passive = (smask & np.uint64(self._localising_bits)) == 0
+            unobserved |= passive & (since_height_s > mem)
+        sel = np.flatnonzero(unobserved)
         if not len(sel):
             return
         a = np.exp(-dt_s[sel] / tau)
@@ -1228,6 +1245,7 @@ class Tracker:
             n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
             rmask=np.zeros(k, np.uint64),
             var0=_horizontal_var_max(P6),
+            t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
