@@ -103,9 +103,17 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # to the prior with this time constant (s), so the height variance stays bounded by the
     # prior's instead of growing without bound (0 disables; see Tracker._revert_unobserved_height).
     "height_reversion_s": 5.0,
+    # ... and so do passive tracks (no radar/ADS-B hit) whose last height-measuring hit
+    # (acoustic elevation, camera) is older than this (s; None: height_reversion_s, the
+    # prior's own memory; a negative value: only tracks never hit by such a sensor, as before).
+    # A single elevation report -- often an acoustic false alarm gating a track whose
+    # height is the prior's +-150 m -- otherwise fixes the height for good.
+    "height_memory_s": None,
     # Prior 1-sigma of each velocity component of a new track (m/s).
     "velocity_sigma_mps": 20.0,
-    # ... and of its vertical component (m/s; None: velocity_sigma_mps) for single-point starts.
+    # ... and of its vertical component (m/s; None: velocity_sigma_mps): drones climb and descend at a
+    # few m/s. Used by every start (single-point, triangulated, range-parameterised) and as the
+    # vertical velocity the height reversion of azimuth-only tracks reverts to.
     "velocity_sigma_vertical_mps": 5.0,
     # A detection inside a confirmed track's gate that no track took: "never" starts no track
     # (taken as a second report of that target); "resolved" starts one from a range-measuring

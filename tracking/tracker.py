@@ -224,6 +224,7 @@ class Tracker:
         self._radar_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type == "radar")
         self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
         self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
+        self._localising_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type in _LOCALISING)
         # Sensors whose reports carry height information (elevation, range or position).
         self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
                                 if s.type in ("radar", "adsb", "camera") or s.measures_elevation)
@@ -296,6 +297,7 @@ class Tracker:
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
             p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
+            t_hgt=np.zeros(0),
         )
         return cols
 
@@ -606,7 +608,7 @@ class Tracker:
             self._cohort_velocity(t, sensor, dets)
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
-            self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"])
+            self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"], t - c["t_hgt"])
             x6, P6 = self._est.mean_cov(pred)
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
@@ -689,6 +691,8 @@ class Tracker:
             c["t"][updated] = t
             c["t_hit"][updated] = t
             c["smask"][updated] |= bit
+            if self._height_bits & (1 << si):
+                c["t_hgt"][updated] = t
             if sensor.type in _LOCALISING:
                 c["n_loc"][updated] += 1
             # Consecutive misses of a track: the fewest among the sensors that have seen it.
@@ -967,13 +971,14 @@ class Tracker:
                 c["x"][row], c["P"][row] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
                 self.stats["cohort_velocity"] += 1
 
-    def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray):
+    def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray, since_height_s=None):
         """Height of tracks that only azimuth-only sensors have seen: an Ornstein–Uhlenbeck
         reversion to the initiation prior, in place on the predicted columns.
 
         Azimuths say nothing about height, so such a track's height is known only through
         the prior ``init.height_prior_m`` +- ``height_sigma_m`` (vertical velocity: 0 +-
-        ``velocity_sigma_mps``); under the motion model's random walk alone its variance
+        ``velocity_sigma_vertical_mps``, a drone's climb rate; ``velocity_sigma_mps`` when
+        null); under the motion model's random walk alone its variance
         grows without bound (hundreds of metres after a minute), and an acoustic false
         alarm's elevation then gates it and lifts it kilometres. Drones fly within a
         bounded height band: exact OU discretisation over ``dt`` with time constant
@@ -982,13 +987,26 @@ class Tracker:
         .. math:: u' = u_0 + a (u - u_0),\\quad P' = A P A^T + (1 - a^2)\\,\\sigma_u^2 e_u e_u^T
 
         (and likewise the vertical velocity towards 0), so the variance tends to the
-        prior's instead of growing. Tracks with a height-measuring hit are left alone.
+        prior's instead of growing. Tracks with a height-measuring hit are left alone
+        while it is recent: a passive track (no radar/ADS-B hit) whose last elevation hit
+        is older than ``init.height_memory_s`` (``since_height_s``, s) reverts again. One
+        elevation report, often an acoustic false alarm that gated a track whose height
+        was the prior's (the array's clutter falls anywhere in elevation, the track's
+        predicted elevation spans tens of degrees, so the likelihood ratio cannot tell),
+        would otherwise hold the height hundreds of metres off for as long as only
+        azimuths follow; a real acoustic track is hit every scan and is left alone.
         """
         ip = self.config.init
         tau = float(ip["height_reversion_s"])
         if tau <= 0 or not len(smask):
             return
-        sel = np.flatnonzero((smask & np.uint64(self._height_bits)) == 0)
+        unobserved = (smask & np.uint64(self._height_bits)) == 0
+        mem = ip["height_memory_s"]
+        mem = tau if mem is None else float(mem)
+        if since_height_s is not None and mem >= 0:
+            passive = (smask & np.uint64(self._localising_bits)) == 0
+            unobserved |= passive & (since_height_s > mem)
+        sel = np.flatnonzero(unobserved)
         if not len(sel):
             return
         a = np.exp(-dt_s[sel] / tau)
@@ -996,7 +1014,8 @@ class Tracker:
         shape = (len(sel),) + (1,) * (x.ndim - 2)  # broadcast over IMM modes
         ab = a.reshape(shape)
         for i, mean, sig in ((2, float(ip["height_prior_m"]), float(ip["height_sigma_m"])),
-                             (5, 0.0, float(ip["velocity_sigma_mps"]))):
+                             (5, 0.0, float(ip["velocity_sigma_mps"] if ip["velocity_sigma_vertical_mps"] is None
+                                            else ip["velocity_sigma_vertical_mps"]))):
             x[sel, ..., i] = mean + ab * (x[sel, ..., i] - mean)
             Ps = P[sel]
             Ps[..., i, :] *= ab[..., None]
@@ -1471,6 +1490,7 @@ class Tracker:
             # The birth position and its covariance (Tracker._cohort_velocity).
             p0=np.array([b.x[:3] for b in born], float).reshape(k, 3),
             R0=np.array([b.P[:3, :3] for b in born], float).reshape(k, 3, 3),
+            t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
