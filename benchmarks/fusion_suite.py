@@ -10,7 +10,11 @@ conditions), tracks it with the real tracker (``droneshield.tracking.track_file`
 and assesses every confirmed track with ``droneshield.fusion.assess_tracks``.
 The operator's site knowledge (night or day) is put into ``site.extra
 ["environment"]``; nothing else about truth reaches the fusion layer. Truth
-labels every track afterwards (majority ``truth_id`` of its detections).
+labels every track afterwards: the object it follows (nearest truth within 50 m at
+each confirmed snapshot), and, for snapshots near no object, the object whose
+detections fed it (``label_tracks_by_position`` with the detections); the tables
+under the other two labellings (object followed only; plurality of the detections
+used) are reported beside it.
 
 Prints ONE JSON object (the tables) and writes, under ``--out``:
 ``fusion_suite.json``, ``fusion_suite.md`` (Table VI-B-like Markdown) and
@@ -48,10 +52,13 @@ ENVIRONMENTS = [
 INTENTS = ["CIVILIAN_DELIVERY", "AERIAL_PHOTOGRAPHY", "PERIM_SURVEILLANCE", "AREA_RECONNAISSANCE", "ATTACK_VECTOR"]
 TRUE_W = np.array([0.15, 0.40, 0.25, 0.20])
 # Tasks: all confirmed tracks, and tracks assessed for at least 10 s (fragments left out).
-# "@position": labels from the object the track follows (label_tracks_by_position) instead of
-# the plurality of the detections it used.
+# Labels (evaluation only): by default the object the track follows, and for snapshots near no
+# object the object whose detections fed the track (label_tracks_by_position with detections);
+# "@position": the object followed only (near none: clutter); "@detections": the plurality of the
+# detections the track used (label_tracks: a bird's track fed a drone's stray bearings is a drone).
 MIN_DURATION = {"detection": 0.0, "threat": 0.0, "detection@10s": 10.0, "threat@10s": 10.0,
-                "detection@oracle": 0.0, "detection@position": 0.0, "detection@position10s": 10.0}
+                "detection@oracle": 0.0, "detection@position": 0.0, "detection@position10s": 10.0,
+                "detection@detections": 0.0, "detection@detections10s": 10.0}
 
 
 def perimeter_sensors(site_doc: dict) -> dict:
@@ -236,6 +243,7 @@ def main(argv=None) -> int:
         ablation_table,
         concat_tracksets,
         cross_validate,
+        cross_validated_ablation,
         deployment_table,
         evaluate_scores,
         label_tracks,
@@ -256,12 +264,13 @@ def main(argv=None) -> int:
         res, site, tracks, rows, events, dt = run_pipeline(sc, seed=args.seed + r)
         for k, v in dt.items():
             timing[k] += v
-        labels = label_tracks(tracks, res.detections, res.truth)
+        det_labels = label_tracks(tracks, res.detections, res.truth)
         pos_labels = label_tracks_by_position(tracks, res.truth)
+        labels = label_tracks_by_position(tracks, res.truth, detections=res.detections)
         for task, parts in tsets.items():
             if task.endswith("@oracle"):
                 continue
-            lab = pos_labels if "@position" in task else labels
+            lab = pos_labels if "@position" in task else det_labels if "@detections" in task else labels
             parts.append(make_trackset(rows, lab, task.split("@")[0], min_duration_s=MIN_DURATION[task]))
         from droneshield.fusion.assess import assess_tracks
 
@@ -300,6 +309,11 @@ def main(argv=None) -> int:
                  "mcnemar": mcnemar_table(ts), "cross_validation": cv,
                  "learned_on_all": {"weights": learned_all.mean.as_dict(), **learned_scores},
                  "full_beats_every_subset": all(r["auc"] < abl[-1]["auc"] for r in abl[:-1])}
+        if task == "detection":
+            # Every system adapted to its own modalities by the Dirichlet posterior, scored out of fold.
+            entry["ablation_adapted_cv"] = cross_validated_ablation(ts, k=5, seed=args.seed)
+            entry["adapted_full_beats_every_subset"] = all(
+                r["auc"] < entry["ablation_adapted_cv"][-1]["auc"] for r in entry["ablation_adapted_cv"][:-1])
         result["tasks"][task] = entry
         plot_roc(ts, os.path.join(args.out, f"fusion_roc_{task.replace('@', '_')}.png"), title=f"Fusion ROC ({task})")
     det = result["tasks"]["detection"]
@@ -320,7 +334,9 @@ def main(argv=None) -> int:
     from _common import emit
 
     md = [f"## Fusion suite ({runs} runs, {det['n_tracks']} tracks, detection task)", "",
-          markdown_table(det["ablation"]), "", "### Deployment configurations (Table D-I)", "",
+          markdown_table(det["ablation"]), "",
+          "### The same, each system's weights adapted by the Dirichlet posterior (5-fold, out of fold)", "",
+          markdown_table(det["ablation_adapted_cv"]), "", "### Deployment configurations (Table D-I)", "",
           markdown_table(det["deployments"]), "", "### Weight sensitivity (Table D-II)", "",
           markdown_table(det["weight_sensitivity"]), "",
           f"## Detection, tracks assessed >= 10 s ({result['tasks']['detection@10s']['n_tracks']} tracks)", "",
@@ -333,6 +349,11 @@ def main(argv=None) -> int:
           markdown_table(result["tasks"]["detection@position"]["ablation"]), "",
           f"## ... and of those, tracks assessed >= 10 s ({result['tasks']['detection@position10s']['n_tracks']} tracks)", "",
           markdown_table(result["tasks"]["detection@position10s"]["ablation"]), "",
+          ("## Detection, tracks labelled by the plurality of the detections they used (label_tracks), "
+           f"{result['tasks']['detection@detections']['n_tracks']} tracks"), "",
+          markdown_table(result["tasks"]["detection@detections"]["ablation"]), "",
+          f"## ... and of those, tracks assessed >= 10 s ({result['tasks']['detection@detections10s']['n_tracks']} tracks)", "",
+          markdown_table(result["tasks"]["detection@detections10s"]["ablation"]), "",
           f"## Threat task (hostile intent), {result['tasks']['threat']['n_tracks']} tracks", "",
           markdown_table(result["tasks"]["threat"]["ablation"])]
     with open(os.path.join(args.out, "fusion_suite.md"), "w", encoding="utf-8") as f:

@@ -39,7 +39,17 @@ ambient noise masks rotors, and when several targets share a bearing the
 tracker gives each report to one of them, so a silent array says little (on
 the fusion suite this raised the fused AUC slightly; see docs/fusion.md).
 Which modalities' silence is missing is ``silence_is_missing`` (default
-``("rf", "acoustic")``). Camera silence by day, with the track resolvable
+``("rf", "acoustic")``). **Silence with a stated model**: for a modality in
+``silent_drone_share`` (default ``{"rf": 0.2}``: one drone in five flies with no
+link the DF sensor can hear — FHSS it cannot follow, encrypted, autonomous) a
+covered, silent track gets the posterior instead of "missing":
+:math:`p_0 = s + (1 - s) e^{-e_m}` = P(no report | drone) (silent emitter, or a
+Poisson miss of the :math:`e_m` expected reports), P(no report | not a drone) = 1
+(birds and clutter emit nothing), so :math:`E_m = P(\text{drone} | \text{silent})
+= p_0 / (1 + p_0)` at even prior odds (0.167 for s = 0.2 and e_m >= 5): weak
+evidence against a drone, never zero (an FHSS drone keeps a floor and the other
+modalities decide), stated rather than hidden. Set ``silent_drone_share={}`` for
+the silence-is-missing rule alone. Camera silence by day, with the track resolvable
 in the image, *is* evidence (E = 0). The reason for each missing modality is
 reported.
 
@@ -110,6 +120,7 @@ class EvidenceConfig:
     hit_rate_exponent: float = 1.0
     camera_at_night: str = "missing"  # "missing": daylight cameras unused at night; "used": their detections count
     silence_is_missing: tuple[str, ...] = ("rf", "acoustic")
+    silent_drone_share: Mapping[str, float] = field(default_factory=lambda: {"rf": 0.2})
     proximity_scale_m: float = 300.0
     closing_speed_scale_mps: float = 15.0
     time_to_asset_scale_s: float = 60.0
@@ -134,6 +145,10 @@ class EvidenceConfig:
     def __post_init__(self):
         if not self.window_s > 0:
             raise ValueError(f"window_s must be > 0, got {self.window_s}")
+        for m, share in dict(self.silent_drone_share).items():
+            if m not in MODALITY_SENSOR_TYPE or not 0.0 <= float(share) <= 1.0:
+                raise ValueError(f"silent_drone_share: {m!r} must be a modality (rf, acoustic, visual) "
+                                 f"with a share in [0, 1], got {share!r}")
         if any(w < 0 for w in self.context_part_weights) or sum(self.context_part_weights) <= 0:
             raise ValueError("context_part_weights must be >= 0 with a positive sum")
 
@@ -478,6 +493,11 @@ class EvidenceBuilder:
                     missing[m] = "night: camera silence is not evidence"
                 elif expected < cfg.min_expected:
                     missing[m] = "not in coverage"
+                elif m in cfg.silence_is_missing and m in cfg.silent_drone_share:
+                    share = float(cfg.silent_drone_share[m])
+                    p0 = share + (1.0 - share) * float(np.exp(-expected))
+                    values[m] = p0 / (p0 + 1.0)
+                    continue
                 elif m in cfg.silence_is_missing:
                     missing[m] = SILENCE_REASON[m]
                 else:

@@ -158,3 +158,22 @@ def test_bad_track_lines_are_reported_by_file_and_line_and_the_rest_is_assessed(
     err = capsys.readouterr().err
     assert "tracks.jsonl:61:" in err and "tracks.jsonl:62:" in err
     assert len(formats.read_assessments(out).records) == 60
+
+
+def test_rf_silence_reads_through_the_stated_share_or_as_missing(scene, tmp_path, capsys):
+    _, paths = scene
+    # The same track with its RF reports removed: RF covered it (3 km) and heard nothing.
+    dets = [d for d in formats.read_detections(paths["detections.jsonl"]).records if d.sensor != "rf1"]
+    quiet = str(tmp_path / "quiet.jsonl")
+    formats.write_detections(quiet, dets)
+    args = ["assess", "--site", paths["site.json"], "--tracks", paths["tracks.jsonl"], "--detections", quiet]
+    out = str(tmp_path / "a.jsonl")
+    assert main(args + ["--out", out]) == 0
+    last = formats.read_assessments(out).records[-1]
+    p0 = 0.2 + 0.8 * np.exp(-9.0)  # 10 s window, 1 s scans, P_D 0.9: 9 reports expected
+    assert last.evidence["rf"] == pytest.approx(p0 / (1 + p0))
+    assert main(args + ["--out", out, "--rf-silent-share", "missing"]) == 0
+    assert formats.read_assessments(out).records[-1].evidence["rf"] is None
+    capsys.readouterr()
+    assert main(args + ["--out", out, "--rf-silent-share", "2"]) == 2
+    assert "--rf-silent-share" in capsys.readouterr().err

@@ -91,13 +91,24 @@ def test_missed_detections_lower_evidence_by_the_hit_rate():
     assert ev.rf == pytest.approx(0.9 * 4 / 9.0)  # k = 0, 3, 6, 9 of 9 expected
 
 
-def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_missing():
+def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_weak_evidence():
     site = _site()
     snaps, dets = _flight((0, 1000, 60), (0, -8, 0), dets_per_step=[_cam(0.9, "bird")])
     b = EvidenceBuilder(site, dets)
     ev = [b.update(s) for s in snaps][-1]
     assert ev.visual == pytest.approx(0.5 * (1 - 0.9))  # half the mass a "bird" label leaves over
-    assert ev.rf is None and "FHSS" in ev.missing["rf"]
+    # RF covered the track 10 s (9 reports expected) and heard nothing: with 20 % of drones
+    # RF-silent (the default prior), P(silent | drone) = 0.2 + 0.8 e^-9, P(silent | not a drone) = 1,
+    # so R = P(drone | silent) at even odds = p0 / (1 + p0): weak evidence, neither 0 nor missing.
+    p0 = 0.2 + 0.8 * np.exp(-9.0)
+    assert ev.rf == pytest.approx(p0 / (1 + p0)) and "rf" not in ev.missing
+    assert ev.counts["rf"] == (0, pytest.approx(9.0))
+    # Without a stated share, RF silence is missing (the FHSS blind spot), as is acoustic silence.
+    b_missing = EvidenceBuilder(site, dets, EvidenceConfig(silent_drone_share={}))
+    ev_m = [b_missing.update(s) for s in snaps][-1]
+    assert ev_m.rf is None and "FHSS" in ev_m.missing["rf"]
+    with pytest.raises(ValueError, match="silent_drone_share"):
+        EvidenceConfig(silent_drone_share={"rf": 1.5})
 
 
 def test_silent_camera_is_missing_at_night_and_zero_evidence_by_day():

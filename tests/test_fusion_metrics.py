@@ -118,3 +118,49 @@ def test_position_labels_name_the_object_a_track_follows_not_the_bearings_it_was
     by_pos = label_tracks_by_position(t1 + t2, truth, cutoff_m=50.0)
     assert by_pos[1] == ("B1", "bird", None)
     assert by_pos[2] == (None, "clutter", None)
+
+
+def test_position_labels_with_detections_fall_back_to_what_fed_a_track_that_follows_nothing():
+    from droneshield.core.types import Detection, TrackState, TruthState
+    from droneshield.evaluation.fusion_metrics import label_tracks_by_position
+
+    times = [float(k) for k in range(10)]
+    bird, drone = (0.0, 500.0, 50.0), (300.0, 500.0, 80.0)
+    truth = [TruthState(t, "B1", bird, (0.0, 0.0, 0.0), kind="bird") for t in times]
+    truth += [TruthState(t, "D1", drone, (0.0, 0.0, 0.0), kind="drone", intent="ATTACK_VECTOR") for t in times]
+    dets = [Detection(t, "rf1", f"b{k}", az_deg=31.0, extra={"truth_id": "D1"}) for k, t in enumerate(times)]
+    dets += [Detection(t, "rad1", f"r{k}", range_m=500.0, extra={"truth_id": "B1"}) for k, t in enumerate(times)]
+    cov = tuple(tuple(float(i == j) for j in range(6)) for i in range(6))
+    # Track 1: the drone's bearings placed 150 m short along the ray (near no object): a badly
+    # localised drone track. Track 2: on the bird, fed the drone's bearings and nothing else: a bird
+    # track. Track 3: nothing near it and nothing real fed it: clutter.
+    t1 = [TrackState(t, 1, "confirmed", (150.0, 250.0, 40.0), (0.0, 0.0, 0.0), cov, (f"b{k}",)) for k, t in enumerate(times)]
+    t2 = [TrackState(t, 2, "confirmed", (2.0, 500.0, 50.0), (0.0, 0.0, 0.0), cov, (f"b{k}",)) for k, t in enumerate(times)]
+    t3 = [TrackState(t, 3, "confirmed", (0.0, 900.0, 50.0), (0.0, 0.0, 0.0), cov, ()) for t in times]
+    labels = label_tracks_by_position(t1 + t2 + t3, truth, cutoff_m=50.0, detections=dets)
+    assert labels[1] == ("D1", "drone", "ATTACK_VECTOR")
+    assert labels[2] == ("B1", "bird", None)
+    assert labels[3] == (None, "clutter", None)
+    # Without detections the badly localised drone track is clutter.
+    assert label_tracks_by_position(t1, truth, cutoff_m=50.0)[1] == (None, "clutter", None)
+
+
+def test_cross_validated_ablation_adapts_each_system_to_its_own_modalities_out_of_fold():
+    from droneshield.evaluation.fusion_metrics import ABLATIONS, cross_validated_ablation
+
+    ts = _synthetic(n=400, seed=3)
+    # RF carries no information here: the adapted systems should learn to down-weight it.
+    rng = np.random.default_rng(4)
+    ts.values[:, 0] = rng.random(len(ts.labels))
+    rows = cross_validated_ablation(ts, k=5, seed=0)
+    assert [r["configuration"] for r in rows] == [name for name, _ in ABLATIONS]
+    full = rows[-1]
+    assert all(r["auc"] < full["auc"] for r in rows[:-1] if "rf" not in r["modalities"] or len(r["modalities"]) == 1)
+    for r in rows:
+        assert len(r["fold_weights"]) == 5
+        for w in r["fold_weights"]:
+            assert min(w.values()) >= 0 and sum(w.values()) == pytest.approx(1.0)
+    # Full fusion learns RF's weight below its prior mean 0.35 in every fold.
+    assert all(w["rf"] < 0.35 for w in full["fold_weights"])
+    # Adapted, RF + Acoustic is about Acoustic alone (RF weighed down), not worse by RF's noise.
+    assert rows[3]["auc"] == pytest.approx(rows[1]["auc"], abs=0.02)

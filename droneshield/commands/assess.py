@@ -33,6 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", default="default", choices=["conservative", "default", "operational"],
                         help="alert thresholds of Table D-III (default: default)")
     parser.add_argument("--window-s", type=float, default=10.0, help="evidence sliding window in seconds (default 10)")
+    parser.add_argument("--rf-silent-share", default="0.2",
+                        help="share of drones with no RF link the DF sensors can hear (FHSS, encrypted, autonomous): "
+                             "a covered, RF-silent track gets R = P(drone | silent) from it (default 0.2); "
+                             "'missing' = RF silence is a missing modality")
     parser.add_argument("--min-dwell-s", type=float, default=10.0, help="minimum time between alert changes per track (s)")
     parser.add_argument("--timeline", action="store_true", help="print the operator's alert timeline on stderr")
     parser.add_argument("--swarm", help="JSON object {track id: swarm verdict} from the swarm layer (raises SWARM_CRITICAL)")
@@ -53,6 +57,16 @@ def run(args: argparse.Namespace) -> int:
     if args.window_s <= 0:
         print("droneshield assess: error: --window-s must be > 0", file=sys.stderr)
         return 2
+    if args.rf_silent_share.strip().lower() == "missing":
+        silent = {}
+    else:
+        try:
+            silent = {"rf": float(args.rf_silent_share)}
+            EvidenceConfig(silent_drone_share=silent)
+        except ValueError:
+            print(f"droneshield assess: error: --rf-silent-share must be a number in [0, 1] or 'missing', "
+                  f"got {args.rf_silent_share!r}", file=sys.stderr)
+            return 2
     config = alert_config(args.preset, min_dwell_s=args.min_dwell_s)
     swarm = _read_swarm(args.swarm) if args.swarm else None
     site = formats.read_site(args.site)
@@ -64,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         had_issues = True
     events: list = []
     rows = assess_tracks(site, tracks.records, dets.records, weights=weights, alerts=config,
-                         evidence_config=EvidenceConfig(window_s=args.window_s), swarm=swarm, events=events)
+                         evidence_config=EvidenceConfig(window_s=args.window_s, silent_drone_share=silent), swarm=swarm, events=events)
     formats.write_assessments(args.out, rows)
     if args.timeline:
         print("alert timeline (time, track, level, recommended action):", file=sys.stderr)

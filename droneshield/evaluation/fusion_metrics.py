@@ -194,6 +194,7 @@ def label_tracks(tracks: Iterable, detections: Iterable, truth: Iterable) -> dic
 
 
 def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float = 50.0,
+                             detections: Iterable | None = None,
                              ) -> dict[Any, tuple[str | None, str | None, str | None]]:
     """Track id -> (truth id, kind, intent) of the object the track *follows*.
 
@@ -205,10 +206,18 @@ def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float 
     tracker also hung drones' RF bearings on stays a bird track: the label says what
     the track localises, whatever it was fed. A track hopping between swarm members
     is still a drone track.
+
+    With ``detections`` (whose ``extra["truth_id"]`` the simulator writes), a snapshot
+    with no truth object within ``cutoff_m`` votes instead for the object that produced
+    the plurality of the track's detections (:func:`label_tracks`; clutter when that
+    is clutter): a track fed by a drone's camera and RF reports but placed 100 m off
+    along the camera ray is a (badly localised) drone track, not clutter.
     """
     from .tracking_metrics import TruthTable
 
+    tracks = list(tracks)
     truth = list(truth)
+    fallback = label_tracks(tracks, detections, truth) if detections is not None else {}
     table = TruthTable.from_states(truth)
     info = _truth_info(truth)
     by_track: dict[Any, list] = defaultdict(list)
@@ -228,9 +237,9 @@ def label_tracks_by_position(tracks: Iterable, truth: Iterable, cutoff_m: float 
             j = np.argmin(d, axis=1)
             near = d[np.arange(len(t)), j] <= cutoff_m
             for jj, ok in zip(j.tolist(), near.tolist()):
-                votes[str(table.ids[jj]) if ok else None] += 1
+                votes[str(table.ids[jj]) if ok else fallback.get(track, (None,))[0]] += 1
         else:
-            votes[None] += len(t)
+            votes[fallback.get(track, (None,))[0]] += len(t)
         out[track] = _label_from_votes(votes, info, clutter_wins_ties=False)
     return out
 
@@ -451,6 +460,40 @@ def cross_validate(ts: TrackSet, k: int = 5, seed: int = 0, prior_strength: floa
     for key, vals in per.items():
         m, lo, hi = corrected_t_interval(vals, ratio)
         out[key] = {"mean": m, "ci95": [lo, hi]}
+    return out
+
+
+def cross_validated_ablation(ts: TrackSet, k: int = 5, seed: int = 0, prior_strength: float = 20.0,
+                             rows=ABLATIONS, threshold: float = DEFAULT_THRESHOLD) -> list[dict]:
+    """Table VI-B with Bayesian-adapted weights, out of fold: for each row (modality set) and
+    each of ``k`` stratified folds the Dirichlet posterior (Eq. 3) is learned on the training
+    tracks *with only that row's modalities* (+ context), and the held-out tracks are scored
+    with its posterior-mean weights; the metrics are computed on the pooled out-of-fold
+    scores. Every system, each pair included, is adapted to its own modalities on data it is
+    then not scored on.
+    """
+    from droneshield.fusion.weights import learn_weights
+
+    rng = np.random.default_rng(seed)
+    folds = np.zeros(len(ts.labels), int)
+    for cls in (0.0, 1.0):
+        idx = np.flatnonzero(ts.labels == cls)
+        rng.shuffle(idx)
+        folds[idx] = np.arange(len(idx)) % k
+    out = []
+    for name, mods in rows:
+        mask = np.array([c in mods or c == "context" for c in COMPONENTS])
+        scores = np.zeros(len(ts.labels))
+        weights = []
+        for f in range(k):
+            tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+            post = learn_weights(ts.values[tr], ts.available[tr] & mask, ts.labels[tr], prior_strength=prior_strength,
+                                 n_steps=600, n_burn=300, seed=seed + f)
+            weights.append(post.mean.as_dict())
+            part = _scores(ts.subset(te), post.mean, mods)
+            scores[te] = part
+        out.append({"configuration": name, "modalities": list(mods), **evaluate_scores(scores, ts.labels, threshold),
+                    "fold_weights": weights})
     return out
 
 
