@@ -88,8 +88,8 @@ def test_update_of_a_subset_changes_only_those_tracks_and_equals_updating_them_a
     assert y.shape == (3, 3) and S.shape == (3, 3, 3)
 
 
-def cruise_turn_hover(dt_s=0.5, cruise_s=30.0, turn_s=12.0, hover_s=30.0, speed_mps=15.0):
-    """Truth sampled every dt_s: straight at speed, a 15 deg/s right turn, then a stop (1 s decay) and hover."""
+def cruise_turn_hover(dt_s=0.5, cruise_s=30.0, turn_s=12.0, hover_s=30.0, speed_mps=15.0, turn_dps=15.0):
+    """Truth sampled every dt_s: straight at speed, a turn_dps right turn, then a stop (1 s decay) and hover."""
     h = 0.01
     sub = int(round(dt_s / h))
     steps = int(round((cruise_s + turn_s + hover_s) / h))
@@ -104,7 +104,7 @@ def cruise_turn_hover(dt_s=0.5, cruise_s=30.0, turn_s=12.0, hover_s=30.0, speed_
         if seg == 0:
             a = np.zeros(3)
         elif seg == 1:
-            a = np.radians(15.0) * np.array([v[1], -v[0], 0.0])  # clockwise rotation of v
+            a = np.radians(turn_dps) * np.array([v[1], -v[0], 0.0])  # clockwise rotation of v
         else:
             a = -v / 1.0
         v = v + a * h
@@ -114,7 +114,8 @@ def cruise_turn_hover(dt_s=0.5, cruise_s=30.0, turn_s=12.0, hover_s=30.0, speed_
 
 @pytest.mark.parametrize("filt", [EKF(), UKF()], ids=["ekf", "ukf"])
 def test_imm_beats_every_single_cv_filter_and_its_modes_follow_cruise_turn_hover(filt):
-    truth, phase = cruise_turn_hover()
+    # the turn at the default turn modes' rate (30 deg/s: half a g at 10 m/s)
+    truth, phase = cruise_turn_hover(speed_mps=10.0, turn_dps=abs(default_mode_set().models[2].omega_dps))
     runs, dt = 30, 0.5
     rng = np.random.default_rng(3)
     radar = AzElRangeModel([0.0, 0.0, 5.0], 0.3, 0.3, 5.0)

@@ -47,25 +47,37 @@ def test_ghost_intersections_are_rejected_with_three_sensors():
 
 def test_range_parameterised_init_converges_when_second_sensor_sees_it():
     # Only sensor "a" sees the drone for 8 s (range unobservable: a group of hypotheses
-    # along the ray), then "b" sees it too: a single confirmed track at the truth remains.
+    # along the ray), then "b" sees it too: the surviving hypotheses converge on the truth.
+    # Two of them converge onto the same point, where each bearing has the same likelihood
+    # under both, so their score gap stays near rp_prune_llr (8) and whether it crosses it
+    # by the run's end is the noise draw's (it does at 25 s with a 15 deg/s, isotropic
+    # manoeuvre mode set, and with neither set at 30 s: docs/tracker.md, "Measured
+    # performance"); with converged members merged (rp_merge_probability) one confirmed
+    # track at the truth remains.
     a, b = rf("a", (0, 0, 0), sigma=0.5, el=True, pd=1.0), rf("b", (1000, -200, 0), sigma=0.5, el=True, pd=1.0)
     site = Site(sensors=(a, b))
     target = [((600.0, 700.0, 80.0), (-3.0, 1.0, 0.0))]
     dets = simulate(site, target, 25.0, seed=1, start={"b": 8.0})
-    tracker = Tracker(site)
-    mid = None
-    for batch in by_time(dets):
-        tracker.process(batch)
-        if mid is None and batch[0].t > 7.0:
-            mid = tracker.n_tracks
-    assert tracker.stats["tracks_started"] >= 2  # a group of several hypotheses started
-    assert mid >= 2
-    conf = tracker.tracks("confirmed")
-    assert len(conf) == 1
-    s = conf[0]
-    truth = np.array(target[0][0]) + np.array(target[0][1]) * s.t
-    e = np.asarray(s.position) - truth
-    assert e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
+
+    def at_truth(s):
+        truth = np.array(target[0][0]) + np.array(target[0][1]) * s.t
+        e = np.asarray(s.position) - truth
+        return e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
+
+    for merge in (0.0, 0.99):
+        tracker = Tracker(site, init={"rp_merge_probability": merge})
+        mid = None
+        for batch in by_time(dets):
+            tracker.process(batch)
+            if mid is None and batch[0].t > 7.0:
+                mid = tracker.n_tracks
+        assert tracker.stats["tracks_started"] >= 2  # a group of several hypotheses started
+        assert mid >= 2
+        left = tracker.tracks("all")
+        assert 1 <= len(left) <= 2 and all(at_truth(s) for s in left), merge
+        if merge:
+            conf = tracker.tracks("confirmed")
+            assert len(conf) == 1 and at_truth(conf[0])
 
 
 def test_single_point_radar_start_covers_the_truth():

@@ -182,3 +182,37 @@ def test_negative_or_nan_time_steps_are_rejected_with_a_clear_error():
     for bad in (np.array([0.5, -0.1]), np.array([np.nan]), np.array([np.inf])):
         with pytest.raises(ValueError, match="dt_s must be finite"):
             ConstantVelocity().predict(np.zeros((len(bad), 6)), np.zeros((len(bad), 6, 6)), bad)
+
+
+def test_default_turn_modes_turn_at_half_a_g_for_a_10_mps_drone():
+    # A small multirotor turns with a lateral acceleration of about half a g (a = omega v):
+    # at 10 m/s that is omega = 5 / 10 rad/s = 28.6 deg/s, the default 30 deg/s. Over a short
+    # step the velocity of the turn modes rotates by omega dt: its change / dt is omega v.
+    ms = default_mode_set()
+    left, right = ms.models[1], ms.models[2]
+    dt = 1e-3
+    x = np.array([0.0, 0.0, 50.0, 10.0, 0.0, 0.0])
+    for model, sign in ((left, 1.0), (right, -1.0)):
+        v1 = (model.transition(np.array([dt]))[0] @ x)[3:5]
+        acc = (v1 - x[3:5]) / dt
+        np.testing.assert_allclose(np.linalg.norm(acc), np.radians(30.0) * 10.0, rtol=1e-3)
+        assert np.sign(acc[1]) == sign  # heading east, a left turn accelerates north
+        np.testing.assert_allclose(np.linalg.norm(v1), 10.0, rtol=1e-6)  # speed is kept
+
+
+def test_default_manoeuvre_mode_spreads_the_vertical_velocity_less_than_the_horizontal():
+    # The manoeuvre mode is white-noise acceleration of density 20 m^2/s^3 horizontally: the
+    # velocity variance it adds in dt is q dt (4.5 m/s after 1 s). A multirotor's climb and
+    # vertical accelerations are a fraction (~1/3) of its horizontal ones, so the up axis has
+    # 20 / 9 ~ 2 m^2/s^3: 1.4 m/s after 1 s. None puts the horizontal density there too.
+    man = default_mode_set().models[4]
+    assert man.name == "manoeuvre"
+    for dt in (0.1, 1.0, 2.5):
+        Q = man.process_noise(np.array([dt]))[0]
+        np.testing.assert_allclose(np.diag(Q)[3:], [20.0 * dt, 20.0 * dt, 2.0 * dt], rtol=1e-12)
+        np.testing.assert_allclose(np.diag(Q)[:3], [20.0 * dt**3 / 3, 20.0 * dt**3 / 3, 2.0 * dt**3 / 3], rtol=1e-12)
+    iso = default_mode_set(q_manoeuvre_vertical_mps2=None).models[4]
+    np.testing.assert_allclose(np.diag(iso.process_noise(np.array([1.0]))[0])[3:], [20.0, 20.0, 20.0], rtol=1e-12)
+    # The cruise, turn and hover modes are as before.
+    for a, b in zip(default_mode_set().models[:4], default_mode_set(q_manoeuvre_vertical_mps2=None).models[:4]):
+        np.testing.assert_array_equal(a.process_noise(np.array([1.0])), b.process_noise(np.array([1.0])))

@@ -454,12 +454,13 @@ class ModeSet:
 
 def default_mode_set(
     q_cruise_mps2: float = 0.1,
-    turn_rate_dps: float = 15.0,
+    turn_rate_dps: float = 30.0,
     q_turn_mps2: float = 1.0,
     hover_tau_s: float = 2.0,
     q_hover_mps2: float = 0.2,
     q_manoeuvre_mps2: float = 20.0,
     sojourn_s: Sequence[float] = (20.0, 4.0, 4.0, 10.0, 3.0),
+    q_manoeuvre_vertical_mps2: Optional[float] = 2.0,
 ) -> ModeSet:
     """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
 
@@ -474,6 +475,20 @@ def default_mode_set(
     stationary probabilities are proportional to them), so a short cruise
     sojourn keeps a steady drone's prediction weighted towards the high-noise
     modes and its covariance wider than its motion.
+
+    ``q_manoeuvre_vertical_mps2`` is the manoeuvre mode's density on the up
+    axis (None: ``q_manoeuvre_mps2`` there too). A small multirotor's vertical
+    accelerations and climb/descent rates (2-5 m/s) are a fraction of its
+    horizontal ones (3-6 m/s^2, 10-30 m/s): with q = 20 on the up axis the
+    mode would let the vertical velocity spread by 4.5 m/s per square-root
+    second, so whenever a horizontal turn or sprint gives it weight the
+    altitude estimate follows the elevation noise (1 deg = 17 m at 1 km).
+    2.0 is 20 x (1/3)^2, the horizontal density scaled by the square of a
+    vertical-to-horizontal acceleration ratio of about 1/3. The turn modes'
+    rate (30 deg/s) is that of a coordinated turn at about half a g of
+    lateral acceleration (omega = a / v, 5 m/s^2 at 10 m/s); a 15 deg/s mode
+    is a 2.6 m/s^2 turn at 10 m/s, and sharper waypoint turns fell to the
+    high-noise manoeuvre mode.
     """
     return ModeSet(
         models=(
@@ -481,7 +496,7 @@ def default_mode_set(
             CoordinatedTurn.left(turn_rate_dps, q_turn_mps2),
             CoordinatedTurn.right(turn_rate_dps, q_turn_mps2),
             NearHover(hover_tau_s, q_hover_mps2),
-            ConstantVelocity(q_manoeuvre_mps2, name="manoeuvre"),
+            ConstantVelocity(q_manoeuvre_mps2, q_vertical_mps2=q_manoeuvre_vertical_mps2, name="manoeuvre"),
         ),
         sojourn_s=tuple(sojourn_s),
     )
