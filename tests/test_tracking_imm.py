@@ -194,3 +194,35 @@ def test_a_model_with_only_the_protocol_gives_the_same_update_as_a_full_one():
     for a, b in ((full.x, minimal.x), (full.P, minimal.P), (full.state.mu, minimal.state.mu)):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(full.log_likelihood, minimal.log_likelihood, rtol=1e-12)
+
+
+def test_a_level_turn_does_not_let_the_manoeuvre_mode_move_the_altitude():
+    # A drone at constant height 785 m from a 1 deg radar (14 m of elevation noise per
+    # report) turns at 30 deg/s. Whatever weight the turn gives the manoeuvre mode, its up
+    # axis (2 m^2/s^3 against 20 horizontally) keeps the altitude estimate from following
+    # the elevation noise: paired on the same reports, the altitude error is below the
+    # isotropic manoeuvre mode's, and the horizontal error is the same to 2 %.
+    truth, phase = cruise_turn_hover(dt_s=1.0, cruise_s=20.0, turn_s=12.0, hover_s=0.01, speed_mps=10.0, turn_dps=30.0)
+    truth = truth[phase < 2]
+    truth[:, :3] += [900.0, 300.0, 0.0]
+    runs, rng = 40, np.random.default_rng(7)
+    radar = AzElRangeModel([0.0, 0.0, 5.0], 1.0, 1.0, 5.0)
+    sig = np.sqrt(np.diagonal(radar.R()[0]))
+    Z = [radar.h(np.broadcast_to(s, (runs, 6))) + rng.normal(size=(runs, 3)) * sig for s in truth]
+    x0 = np.broadcast_to(truth[0] + [5.0, 5.0, 5.0, 1.0, 1.0, 0.5], (runs, 6)).copy()
+    P0 = np.broadcast_to(np.diag([20.0, 20.0, 20.0, 5.0, 5.0, 2.0]) ** 2, (runs, 6, 6)).copy()
+
+    def rmse(modes):
+        imm = IMM(modes, EKF())
+        st, ez, eh = imm.init(x0, P0), [], []
+        for k in range(1, len(truth)):
+            st, _ = imm.update(radar, imm.predict(st, 1.0), Z[k])
+            x, _ = imm.combine(st)
+            ez.append((x[:, 2] - truth[k, 2]) ** 2)
+            eh.append(np.sum((x[:, :2] - truth[k, :2]) ** 2, 1))
+        return np.sqrt(np.mean(ez)), np.sqrt(np.mean(eh))
+
+    z_new, h_new = rmse(default_mode_set())
+    z_iso, h_iso = rmse(default_mode_set(q_manoeuvre_vertical_mps2=None))
+    assert z_new < z_iso, (z_new, z_iso)
+    assert abs(h_new / h_iso - 1.0) < 0.02, (h_new, h_iso)
