@@ -93,6 +93,11 @@ def _match(rows, TT: TruthTable):
     return out
 
 
+def _smoothed_only(report, match):
+    """``match`` restricted to the tracks ``report`` smoothed (the others keep their filter rows, see section_passive)."""
+    return {trk: m for trk, m in match.items() if trk in report.results and report.results[trk].smoothed}
+
+
 def errors(rows, match, skip_s: float = 0.0):
     """Position errors (n, 3), state errors (n, 6), covariances (n, 6, 6) over matched rows."""
     e, P = [], []
@@ -175,7 +180,14 @@ def section_passive(quick: bool):
         rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk],
                                         motion=ScaledMotion(motion, sc, vscales[trk]))
     TT = TruthTable.from_states(truth)
-    match = _match(rows, TT)
+    match_all = _match(rows, TT)
+    # Tracks the headline smoother could not smooth (docs/smoothing.md "Bad input": fewer than two usable
+    # detections, degenerate geometry, ...) keep their filter rows and filter covariances. Those rows test the
+    # tracker, not the smoother, so the headline figures are over the rows of the smoothed tracks (every
+    # comparison on the same rows); the same figures over all matched rows are in "all_rows".
+    not_smoothed = {trk: m for trk, m in match_all.items()
+                    if trk not in seg.results or not seg.results[trk].smoothed}
+    match = {trk: m for trk, m in match_all.items() if trk not in not_smoothed}
     ef, Pf = errors(rows, match)
     er, Pr = errors(rts, match)
     es, Ps = errors(rep.tracks, match)
@@ -184,9 +196,8 @@ def section_passive(quick: bool):
     er2, _ = errors([by_key.get((r.track, r.t), r) for r in rows], match)
     # smoothing PCRLB per track: the detections it used, truth at their times, the track's own motion model
     det_by_id = {d.id: d for d in dets}
-    sq_bound = sq_bound_fixed = sq_filter_bound = 0.0
-    n_bound = 0
-    for trk, (j, idx, _) in match.items():
+    bound_sq = {}  # track -> (sum sq adaptive smoothing bound, sum sq fixed, sum sq filtering bound, rows)
+    for trk, (j, idx, _) in match_all.items():
         ids = [d for i in idx for d in rows[i].detections]
         sched = {}
         for d in ids:
@@ -196,19 +207,23 @@ def section_passive(quick: bool):
         x_true = TT.at(t_rep)[:, j]
         ok = np.isfinite(x_true[:, 0])
         t_rows = np.array([rows[i].t for i in idx])
+        sums = [0.0, 0.0, 0.0, len(t_rows)]
         for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0), vscales.get(trk, 1.0))),
                           ("fixed", motion)):
             b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo)
             k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
             if which == "adaptive":
-                sq_bound += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
-                sq_filter_bound += float(np.sum(b.filter_rmse_pos_m[k] ** 2))
+                sums[0] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+                sums[2] = float(np.sum(b.filter_rmse_pos_m[k] ** 2))
             else:
-                sq_bound_fixed += float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
-        n_bound += len(t_rows)
-    pcrlb_s = float(np.sqrt(sq_bound / max(n_bound, 1)))
-    pcrlb_fixed = float(np.sqrt(sq_bound_fixed / max(n_bound, 1)))
-    pcrlb_f = float(np.sqrt(sq_filter_bound / max(n_bound, 1)))
+                sums[1] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+        bound_sq[trk] = sums
+
+    def bound(tracks, col):
+        n = sum(bound_sq[t][3] for t in tracks)
+        return float(np.sqrt(sum(bound_sq[t][col] for t in tracks) / max(n, 1)))
+
+    pcrlb_s, pcrlb_fixed, pcrlb_f = bound(match, 0), bound(match, 1), bound(match, 2)
     eg, Pg = errors(seg.tracks, match)
     lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(seg.tracks, match, 3), 3)
     lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(seg.tracks, match, 6), 6)
@@ -221,9 +236,40 @@ def section_passive(quick: bool):
     per_track_a = {str(trk): round(nees(*errors(rep.tracks, {trk: m}), 3), 3) for trk, m in match.items()}
     lo3, hi3 = nees_interval(len(es), 3)
     lo6, hi6 = nees_interval(len(es), 6)
+    # the same headline figures over every matched row, the unsmoothed tracks' filter rows included
+    efa, _ = errors(rows, match_all)
+    era, _ = errors(rts, match_all)
+    ega, Pga = errors(seg.tracks, match_all)
+    alo3c, ahi3c, aneff3 = nees_interval_correlated(nees_series(seg.tracks, match_all, 3), 3)
+    alo6c, ahi6c, aneff6 = nees_interval_correlated(nees_series(seg.tracks, match_all, 6), 6)
+    pcrlb_all = bound(match_all, 1)
+    all_rows = {
+        "rows": len(ega), "tracks": len(match_all),
+        "rmse_filter_m": rmse(efa), "rmse_rts_m": rmse(era), "rmse_smoothed_m": rmse(ega),
+        "pcrlb_smoothing_rmse_m": pcrlb_all,
+        "ratio_smoothed_over_filter": rmse(ega) / rmse(efa), "ratio_smoothed_over_rts": rmse(ega) / rmse(era),
+        "ratio_smoothed_over_pcrlb": rmse(ega) / pcrlb_all,
+        "nees_pos": nees(ega, Pga, 3), "nees_pos_interval_95_correlated": [alo3c, ahi3c],
+        "nees6": nees(ega, Pga, 6), "nees6_interval_95_correlated": [alo6c, ahi6c],
+        "nees_effective_rows_pos_6d": [aneff3, aneff6],
+        "nees_pos_per_track": {str(trk): round(nees(*errors(seg.tracks, {trk: m}), 3), 3)
+                               for trk, m in match_all.items()},
+    }
+    unsmoothed = {}
+    for trk, m in not_smoothed.items():
+        r = seg.results.get(trk)
+        e_u, P_u = errors(seg.tracks, {trk: m})
+        unsmoothed[str(trk)] = {
+            "rows": len(e_u), "truth_object": int(m[0]), "detections": r.n_detections if r else None,
+            "t_s": [rows[int(m[1][0])].t, rows[int(m[1][-1])].t],
+            "filter_rmse_m": rmse(e_u), "filter_nees_pos": nees(e_u, P_u, 3),
+            "smoothing_pcrlb_rmse_m": float(np.sqrt(bound_sq[trk][1] / max(bound_sq[trk][3], 1))),
+            "issues": [str(i) for i in (r.issues if r else ())],
+        }
     out = {
         "section": "passive",
         "scenario": "passive-only" + (" (45 s)" if quick else ""),
+        "figures_over": "rows of the tracks the headline smoother smoothed (see all_rows, not_smoothed_tracks)",
         "tracks": len(match),
         "rows": len(es),
         "rmse_filter_m": rmse(ef),
@@ -262,8 +308,10 @@ def section_passive(quick: bool):
         "rts_with_the_smoother_q_rmse_m": rmse(er2),
         "track_s": t_track,
         "issues": [str(i) for i in rep.issues + seg.issues][:10],
+        "not_smoothed_tracks": unsmoothed,
+        "all_rows": all_rows,
     }
-    return out, (site, dets, rows, truth, TT, match)
+    return out, (site, dets, rows, truth, TT, match_all)
 
 
 def _bias_detections(dets, sensor_id, bias_deg):
@@ -282,7 +330,8 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     """
     site, dets, rows, _truth, TT, match = ctx
     clean = _smooth(site, dets, rows)
-    e_clean, _ = errors(clean.tracks, match)
+    e_clean_all, _ = errors(clean.tracks, match)
+    e_clean, _ = errors(clean.tracks, _smoothed_only(clean, match))
     raw = _bias_detections(dets, "rf1", 3.0)
     cur = raw
     total = {s.id: 0.0 for s in site.sensors}
@@ -304,7 +353,9 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     t_cal = time.perf_counter() - t0
     final_rows = _track(site, cur)
     final = _smooth(site, cur, final_rows)
-    e_cal, _ = errors(final.tracks, _match(final_rows, TT))
+    final_match = _match(final_rows, TT)
+    e_cal_all, _ = errors(final.tracks, final_match)
+    e_cal, _ = errors(final.tracks, _smoothed_only(final, final_match))
     return {
         "section": "bias",
         "smoother": _smoother_name(),
@@ -320,8 +371,13 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
         "rmse_biased_uncalibrated_smoothed_m": rmse(e0),
         "rmse_calibrated_smoothed_m": rmse(e_cal),
         "ratio_calibrated_over_unbiased": rmse(e_cal) / rmse(e_clean),
+        "rmse_figures_over": "rows of the tracks each run's smoother smoothed (all_rows: every matched row)",
+        "all_rows": {"rmse_unbiased_smoothed_m": rmse(e_clean_all), "rmse_calibrated_smoothed_m": rmse(e_cal_all),
+                     "ratio_calibrated_over_unbiased": rmse(e_cal_all) / rmse(e_clean_all)},
+        "not_smoothed_unbiased": sorted(str(k) for k, r in clean.results.items() if not r.smoothed),
+        "not_smoothed_calibrated": sorted(str(k) for k, r in final.results.items() if not r.smoothed),
         "tracks_unbiased": len(match),
-        "tracks_calibrated": len(_match(final_rows, TT)),
+        "tracks_calibrated": len(final_match),
         "calibrate_s": t_cal,
     }
 
@@ -338,12 +394,17 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
             d = replace(d, az_deg=float(rng.uniform(0.0, 360.0)))
             n_out += 1
         out_dets.append(d)
-    res = {"section": "outliers", "smoother": _smoother_name(), "fraction": fraction, "outliers": n_out}
+    res = {"section": "outliers", "smoother": _smoother_name(), "fraction": fraction, "outliers": n_out,
+           "rmse_figures_over": "rows of the tracks the clean run smoothed (a track a run with outliers fails to "
+                                "smooth counts with its filter rows); all_rows_*: every matched row"}
+    ref = None
     for name, dd, kernel in (("clean_huber", dets, "huber"), ("outliers_huber", out_dets, "huber"),
                              ("outliers_cauchy", out_dets, "cauchy"), ("outliers_none", out_dets, "none")):
         rep = _smooth(site, dd, rows, kernel=kernel)
-        e, _ = errors(rep.tracks, match)
+        ref = _smoothed_only(rep, match) if ref is None else ref
+        e, _ = errors(rep.tracks, ref)
         res[f"rmse_{name}_m"] = rmse(e)
+        res[f"all_rows_rmse_{name}_m"] = rmse(errors(rep.tracks, match)[0])
         res[f"not_smoothed_{name}"] = sorted(str(k) for k, r in rep.results.items() if not r.smoothed)
         res[f"issues_{name}"] = [str(i) for i in rep.issues][:5]
     res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]
