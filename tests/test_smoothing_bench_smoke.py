@@ -23,6 +23,7 @@ def test_bench_smoothed_figures_leave_out_a_track_the_smoother_passed_through():
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _smoothing_helpers import passive_site, recording
+
     from droneshield.tracking.motion import ConstantVelocity
     from droneshield.tracking.smoothing import smooth_tracks
 
