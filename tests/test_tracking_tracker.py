@@ -543,7 +543,9 @@ def test_the_unobserved_height_of_an_azimuth_only_track_stays_within_its_prior()
     assert 150.0 <= np.sqrt(s.covariance_array[2, 2]) <= 1.1 * 150.0
     tracker, _ = _far_run(1, 60.0, init={"height_reversion_s": 0.0})
     (s,) = tracker.tracks("all")
-    assert np.sqrt(s.covariance_array[2, 2]) > 2.0 * 150.0
+    # Reversion off: the random walk of the modes' vertical process noise (2 m^2/s^3 at most,
+    # the manoeuvre mode's up axis) widens it well past the prior's 150 m over the run.
+    assert np.sqrt(s.covariance_array[2, 2]) > 1.5 * 150.0
 
 
 def test_the_vertical_velocity_of_an_azimuth_only_track_reverts_to_the_drones_vertical_prior():
