@@ -427,6 +427,18 @@ def mcnemar_table(ts: TrackSet, weights: FusionWeights = PAPER_WEIGHTS, threshol
     return {"alpha": alpha, "comparisons": m, "bonferroni_alpha": alpha / m, "rows": rows}
 
 
+def stratified_folds(labels, k: int, seed: int) -> np.ndarray:
+    """Fold index (0..k-1) of each item: each class shuffled (``seed``) and dealt round-robin."""
+    labels = np.asarray(labels)
+    rng = np.random.default_rng(seed)
+    folds = np.zeros(len(labels), int)
+    for cls in (0.0, 1.0):
+        idx = np.flatnonzero(labels == cls)
+        rng.shuffle(idx)
+        folds[idx] = np.arange(len(idx)) % k
+    return folds
+
+
 def cross_validate(ts: TrackSet, k: int = 5, seed: int = 0, prior_strength: float = 20.0,
                    threshold: float = DEFAULT_THRESHOLD, learn: bool = True) -> dict:
     """Stratified k-fold CV of full fusion; per fold the weights are learned on the training tracks.
@@ -435,12 +447,7 @@ def cross_validate(ts: TrackSet, k: int = 5, seed: int = 0, prior_strength: floa
     """
     from droneshield.fusion.weights import learn_weights
 
-    rng = np.random.default_rng(seed)
-    folds = np.zeros(len(ts.labels), int)
-    for cls in (0.0, 1.0):
-        idx = np.flatnonzero(ts.labels == cls)
-        rng.shuffle(idx)
-        folds[idx] = np.arange(len(idx)) % k
+    folds = stratified_folds(ts.labels, k, seed)
     per = {"auc": [], "accuracy": [], "far": []}
     learned = []
     for f in range(k):
@@ -474,12 +481,7 @@ def cross_validated_ablation(ts: TrackSet, k: int = 5, seed: int = 0, prior_stre
     """
     from droneshield.fusion.weights import learn_weights
 
-    rng = np.random.default_rng(seed)
-    folds = np.zeros(len(ts.labels), int)
-    for cls in (0.0, 1.0):
-        idx = np.flatnonzero(ts.labels == cls)
-        rng.shuffle(idx)
-        folds[idx] = np.arange(len(idx)) % k
+    folds = stratified_folds(ts.labels, k, seed)
     out = []
     for name, mods in rows:
         mask = np.array([c in mods or c == "context" for c in COMPONENTS])
