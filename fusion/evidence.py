@@ -39,14 +39,14 @@ ambient noise masks rotors, and when several targets share a bearing the
 tracker gives each report to one of them, so a silent array says little (on
 the fusion suite this raised the fused AUC slightly; see docs/fusion.md).
 Which modalities' silence is missing is ``silence_is_missing`` (default
-``("rf", "acoustic")``). **Silence with a stated model**: for a modality in
+``("rf", "acoustic")``). **Silence with a stated model**: for such a modality also in
 ``silent_drone_share`` (default ``{"rf": 0.2}``: one drone in five flies with no
 link the DF sensor can hear — FHSS it cannot follow, encrypted, autonomous) a
 covered, silent track gets the posterior instead of "missing":
 :math:`p_0 = s + (1 - s) e^{-e_m}` = P(no report | drone) (silent emitter, or a
 Poisson miss of the :math:`e_m` expected reports), P(no report | not a drone) = 1
 (birds and clutter emit nothing), so :math:`E_m = P(\text{drone} | \text{silent})
-= p_0 / (1 + p_0)` at even prior odds (0.167 for s = 0.2 and e_m >= 5): weak
+= p_0 / (1 + p_0)` at even prior odds (about 0.17 for s = 0.2 once e_m >= 5): weak
 evidence against a drone, never zero (an FHSS drone keeps a floor and the other
 modalities decide), stated rather than hidden. Set ``silent_drone_share={}`` for
 the silence-is-missing rule alone. Camera silence by day, with the track resolvable
