@@ -112,6 +112,16 @@ def cruise_turn_hover(dt_s=0.5, cruise_s=30.0, turn_s=12.0, hover_s=30.0, speed_
     return np.array(states), np.array(phase)
 
 
+def _monte_carlo_start(radar, truth, runs, rng, vz_err, vz_sigma):
+    """Noisy reports of ``truth`` for ``runs`` independent runs and every run's start: 5 m / 1 m/s off
+    (``vz_err`` m/s vertically), with a 20 m / 5 m/s prior (``vz_sigma`` vertically)."""
+    sig = np.sqrt(np.diagonal(radar.R()[0]))
+    Z = [radar.h(np.broadcast_to(s, (runs, 6))) + rng.normal(size=(runs, 3)) * sig for s in truth]
+    x0 = np.broadcast_to(truth[0] + [5.0, 5.0, 5.0, 1.0, 1.0, vz_err], (runs, 6)).copy()
+    P0 = np.broadcast_to(np.diag([20.0, 20.0, 20.0, 5.0, 5.0, vz_sigma]) ** 2, (runs, 6, 6)).copy()
+    return Z, x0, P0
+
+
 @pytest.mark.parametrize("filt", [EKF(), UKF()], ids=["ekf", "ukf"])
 def test_imm_beats_every_single_cv_filter_and_its_modes_follow_cruise_turn_hover(filt):
     # the turn at the default turn modes' rate (30 deg/s: half a g at 10 m/s)
@@ -119,10 +129,7 @@ def test_imm_beats_every_single_cv_filter_and_its_modes_follow_cruise_turn_hover
     runs, dt = 30, 0.5
     rng = np.random.default_rng(3)
     radar = AzElRangeModel([0.0, 0.0, 5.0], 0.3, 0.3, 5.0)
-    sig = np.sqrt(np.diagonal(radar.R()[0]))
-    Z = [radar.h(np.broadcast_to(s, (runs, 6))) + rng.normal(size=(runs, 3)) * sig for s in truth]
-    x0 = np.broadcast_to(truth[0] + [5.0, 5.0, 5.0, 1.0, 1.0, 1.0], (runs, 6)).copy()
-    P0 = np.broadcast_to(np.diag([20.0, 20.0, 20.0, 5.0, 5.0, 5.0]) ** 2, (runs, 6, 6)).copy()
+    Z, x0, P0 = _monte_carlo_start(radar, truth, runs, rng, vz_err=1.0, vz_sigma=5.0)
 
     def rmse_cv(q):
         x, P, se = x0, P0, []
@@ -207,10 +214,7 @@ def test_a_level_turn_does_not_let_the_manoeuvre_mode_move_the_altitude():
     truth[:, :3] += [900.0, 300.0, 0.0]
     runs, rng = 40, np.random.default_rng(7)
     radar = AzElRangeModel([0.0, 0.0, 5.0], 1.0, 1.0, 5.0)
-    sig = np.sqrt(np.diagonal(radar.R()[0]))
-    Z = [radar.h(np.broadcast_to(s, (runs, 6))) + rng.normal(size=(runs, 3)) * sig for s in truth]
-    x0 = np.broadcast_to(truth[0] + [5.0, 5.0, 5.0, 1.0, 1.0, 0.5], (runs, 6)).copy()
-    P0 = np.broadcast_to(np.diag([20.0, 20.0, 20.0, 5.0, 5.0, 2.0]) ** 2, (runs, 6, 6)).copy()
+    Z, x0, P0 = _monte_carlo_start(radar, truth, runs, rng, vz_err=0.5, vz_sigma=2.0)
 
     def rmse(modes):
         imm = IMM(modes, EKF())
