@@ -331,3 +331,82 @@ def test_passive_only_filtering_is_consistent_with_true_sound_propagation(filt):
     allowed = binom.ppf(0.999, n_steps, 0.05)
     assert np.sum((mean_nees < lo) | (mean_nees > hi)) <= allowed, mean_nees.round(2)
     assert np.sum((mean_nis < lo_z) | (mean_nis > hi_z)) <= allowed, mean_nis.round(2)
+
+
+def _height_posterior_on_a_grid(model, x, P, z, sigma_el_rad):
+    """Exact posterior of the height alone (horizontal state and velocity held at x)."""
+    h = np.linspace(-500.0, 900.0, 140001)
+    xs = np.repeat(x[None], h.size, 0)
+    xs[:, 2] = h
+    r = model.residual(np.repeat(z[None], h.size, 0), model.h(xs))
+    sig = np.sqrt(np.diag(model.R()[0]))
+    logp = -0.5 * ((h - x[2]) ** 2 / P[2, 2] + np.sum((r / sig) ** 2, axis=1))
+    w = np.exp(logp - logp.max())
+    w /= w.sum()
+    mean = float(w @ h)
+    return h[np.argmax(logp)], mean, float(np.sqrt(w @ (h - mean) ** 2))
+
+
+def test_ekf_iterates_an_elevation_update_of_a_diffuse_height_to_the_exact_posterior():
+    # An azimuth-only track: horizontal position known to 1 m, height at its prior
+    # (60 +- 150 m). An array 97 m away horizontally reports 66.7 deg of elevation
+    # (the drone is at 225 m). Over the prior the elevation spans +-57 deg: the
+    # one-step EKF, linearised at 60 m, stops far short with a covariance from the
+    # wrong slope; the iterated update reaches the posterior mode, and its
+    # covariance (the slope there) matches the exact posterior's spread.
+    model = AzElModel([0.0, 0.0, 0.0], 1.0, 2.0)
+    x = np.array([97.0, 0.0, 60.0, 0.0, 0.0, 0.0])
+    P = np.diag([1.0, 1.0, 150.0**2, 1.0, 1.0, 1.0])
+    truth = x.copy()
+    truth[2] = 225.0
+    z = model.h(truth[None])  # azimuth of the track, elevation 66.7 deg
+    mode, mean, sd = _height_posterior_on_a_grid(model, x, P, z[0], np.deg2rad(2.0))
+    one_step = EKF(iterate_spread_rad=None).update(model, x[None], P[None], z)
+    it = EKF().update(model, x[None], P[None], z)
+    # one step: 80 m short (3.7 posterior sigmas), claiming a third of the spread
+    assert abs(one_step.x[0, 2] - mode) > 3 * sd
+    assert np.sqrt(one_step.P[0, 2, 2]) < 0.5 * sd
+    assert it.x[0, 2] == pytest.approx(mode, abs=0.05 * sd)
+    assert np.sqrt(it.P[0, 2, 2]) == pytest.approx(sd, rel=0.25)
+    # gating quantities stay those of the prior linearisation (what association used)
+    np.testing.assert_allclose(it.innovation, one_step.innovation)
+    np.testing.assert_allclose(it.log_likelihood, one_step.log_likelihood)
+    assert np.all(np.linalg.eigvalsh(it.P[0]) > 0)
+
+
+def test_ekf_does_not_iterate_rows_whose_prior_is_tight_in_the_measured_angles():
+    rng = np.random.default_rng(7)
+    model = AzElModel([0.0, 0.0, 0.0], 1.0, 2.0)
+    x = np.array([[800.0, 600.0, 120.0, 5.0, -3.0, 1.0], [97.0, 0.0, 60.0, 0.0, 0.0, 0.0]])
+    P = np.stack([spd(rng, 6, 10.0), np.diag([1.0, 1.0, 150.0**2, 1.0, 1.0, 1.0])])
+    truth = x[1].copy()
+    truth[2] = 225.0
+    z = np.array([model.h(x[:1])[0] + [0.01, -0.02], model.h(truth[None])[0]])
+    a = EKF().update(model, x, P, z)
+    b = EKF(iterate_spread_rad=None).update(model, x, P, z)
+    np.testing.assert_array_equal(a.x[0], b.x[0])
+    np.testing.assert_array_equal(a.P[0], b.P[0])
+    assert abs(a.x[1, 2] - b.x[1, 2]) > 50.0  # the diffuse row alone is iterated
+    with pytest.raises(ValueError, match="iterate_spread_rad"):
+        filter_from_config({"name": "ekf", "iterate_spread_rad": -1})
+
+
+def test_tracker_estimator_gives_chosen_rows_the_one_step_update():
+    # Members of a range-parameterised group (Tracker passes one_step=group >= 0) keep
+    # the one-step EKF; every other row may iterate. Same rows, same measurement.
+    from droneshield.tracking.tracker import _Estimator
+
+    model = AzElModel([0.0, 0.0, 0.0], 1.0, 2.0)
+    x = np.tile([97.0, 0.0, 60.0, 0.0, 0.0, 0.0], (2, 1))
+    P = np.tile(np.diag([1.0, 1.0, 150.0**2, 1.0, 1.0, 1.0]), (2, 1, 1))
+    truth = x[0].copy()
+    truth[2] = 225.0
+    z = np.repeat(model.h(truth[None]), 2, 0)
+    est = _Estimator(ConstantVelocity(1.0), EKF())
+    out, ll = est.update({"x": x, "P": P}, model, z, one_step=np.array([False, True]))
+    it = EKF().update(model, x[:1], P[:1], z[:1])
+    one = EKF(iterate_spread_rad=None).update(model, x[:1], P[:1], z[:1])
+    np.testing.assert_allclose(out["x"][0], it.x[0])
+    np.testing.assert_allclose(out["x"][1], one.x[0])
+    np.testing.assert_allclose(ll, [it.log_likelihood[0], one.log_likelihood[0]])
+    assert est.filter.iterate_spread_rad == 0.25  # restored

@@ -11,7 +11,9 @@ Both filters predict through the motion model (linear dynamics, so the
 unscented transform of the prediction would be exact and is not needed) and
 differ in the update:
 
-* :class:`EKF`: linearised at the predicted state, Joseph-form covariance update.
+* :class:`EKF`: linearised at the predicted state, Joseph-form covariance update;
+  rows whose prior is diffuse in a measured angle (``iterate_spread_rad``) are
+  iterated to the posterior mode (Gauss-Newton, the iterated EKF).
 * :class:`UKF`: Merwe scaled sigma points for all rows at once, circular
   weighted means of angle components, wrapped residuals, and the
   statistically linearised Joseph form (PSD by construction).
@@ -186,6 +188,14 @@ class EKF:
 
     name = "ekf"
 
+    def __init__(self, iterate_spread_rad: float | None = 0.25, max_iterations: int = 10):
+        if iterate_spread_rad is not None and not iterate_spread_rad > 0:
+            raise ValueError(f"iterate_spread_rad must be > 0 or None, got {iterate_spread_rad!r}")
+        if int(max_iterations) < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+        self.iterate_spread_rad = None if iterate_spread_rad is None else float(iterate_spread_rad)
+        self.max_iterations = int(max_iterations)
+
     def predict(self, motion, x, P, dt_s):
         """Propagate (n, d) states and (n, d, d) covariances over ``dt_s`` (n,) seconds."""
         x, P = _as_batch(x, P)
@@ -221,7 +231,82 @@ class EKF:
         Kt = np.swapaxes(K, -1, -2)
         P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ Kt
         ll, nis = gaussian_log_likelihood(y, L, Linv)
+        if self.iterate_spread_rad is not None:
+            x_new, P_new = self._iterate_diffuse(meas, x, P, z, H, S, x_new, P_new)
         return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
+
+    def _iterate_diffuse(self, meas, x, P, z, H, S, x_ekf, P_ekf):
+        """Gauss-Newton (iterated EKF) updates for rows whose prior is diffuse in an angle.
+
+        Where the prior spreads a predicted angle by more than ``iterate_spread_rad``
+        (sqrt of the diagonal of H P H^T; e.g. the height of an azimuth-only track,
+        +-150 m, seen in elevation from 100 m away: +-57 deg), the measurement
+        function is far from linear over the prior and the one-step EKF, linearised
+        at the prior mean, lands short with a covariance from the wrong slope (an
+        elevation of 67 deg moved a 60 m prior height to 142 m +- 9 m; the drone was
+        at 225 m). Those rows get the iterated update (the MAP of prior x
+        likelihood by Gauss-Newton, Bell & Cathey 1993):
+        x_{i+1} = x^- + K_i (z - h(x_i) - H_i (x^- - x_i)), K_i from H_i = dh/dx at
+        x_i, and the Joseph covariance with the last K_i, H_i. An iterate is kept
+        only if it lowers the MAP cost below the one-step EKF's; gating and the
+        likelihood stay those of the prior linearisation (the association's).
+        """
+        mask = getattr(meas, "angle_mask", None)
+        if mask is None or not np.any(mask):
+            return x_ekf, P_ekf
+        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
+        rows = np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
+        if not len(rows):
+            return x_ekf, P_ekf
+        take = getattr(meas, "take", None)
+        if getattr(meas, "n_rows", 1) != 1 and take is None:
+            return x_ekf, P_ekf
+        m = meas if getattr(meas, "n_rows", 1) == 1 else take(rows)
+        xp, Pp, zr = x[rows], P[rows], np.asarray(z, dtype=float)[rows]
+        n, d = xp.shape
+        R = _broadcast_R(m, n)
+        Rinv = np.linalg.inv(R)
+        try:
+            Pinv = np.linalg.inv(Pp)
+        except np.linalg.LinAlgError:
+            return x_ekf, P_ekf
+
+        def cost(xi):
+            r = m.residual(zr, m.h(xi[:, :6]))
+            dx = xi - xp
+            return np.einsum("ni,nij,nj->n", dx, Pinv, dx) + np.einsum("ni,nij,nj->n", r, Rinv, r)
+
+        xi = x_ekf[rows].copy()
+        best_x, best_P, best_c = xi.copy(), P_ekf[rows].copy(), cost(xi)
+        active = np.ones(n, bool)
+        for _ in range(self.max_iterations):
+            Hi = _pad_jacobian(m.jacobian(xi[:, :6]), d)
+            r = m.residual(zr, m.h(xi[:, :6]))
+            PHt = Pp @ np.swapaxes(Hi, -1, -2)
+            Si = _sym(Hi @ PHt + R)
+            try:
+                Ki = PHt @ np.linalg.inv(Si)
+            except np.linalg.LinAlgError:
+                break
+            x_next = xp + _mv(Ki, r - _mv(Hi, xp - xi))
+            c = cost(x_next)
+            better = active & np.isfinite(c) & (c < best_c)
+            if better.any():
+                IKH = np.eye(d) - Ki[better] @ Hi[better]
+                best_P[better] = IKH @ Pp[better] @ np.swapaxes(IKH, -1, -2) + Ki[better] @ R[better] @ np.swapaxes(Ki[better], -1, -2)
+                best_x[better] = x_next[better]
+                step = np.abs(best_c[better] - c[better])
+                best_c[better] = c[better]
+                done = np.zeros(n, bool)
+                done[np.flatnonzero(better)[step < 1e-6]] = True
+                active &= ~done
+            active &= better
+            if not active.any():
+                break
+            xi = np.where(active[:, None], x_next, xi)
+        x_out, P_out = x_ekf.copy(), P_ekf.copy()
+        x_out[rows], P_out[rows] = best_x, best_P
+        return x_out, P_out
 
 
 def _circular_weighted_mean(Z: np.ndarray, w: np.ndarray, angle_mask: np.ndarray) -> np.ndarray:

@@ -172,8 +172,28 @@ class _Estimator:
         logc = np.log(np.maximum(cols["mu"], 1e-300))
         return y.reshape(n, M, dim), S.reshape(n, M, dim, dim), logc
 
-    def update(self, cols, meas, z):
-        """Updated columns and the log-likelihood (n,) of each row's measurement."""
+    def update(self, cols, meas, z, one_step=None):
+        """Updated columns and the log-likelihood (n,) of each row's measurement.
+
+        ``one_step`` (n,) bool: rows that get the filter's one-step update even where it
+        would iterate (a filter with ``iterate_spread_rad``; see Tracker._scan_update).
+        """
+        if one_step is not None and np.any(one_step) and getattr(self.filter, "iterate_spread_rad", None) is not None:
+            out, ll = {}, np.zeros(len(one_step))
+            saved = self.filter.iterate_spread_rad
+            for sel, it in ((~one_step, saved), (one_step, None)):
+                idx = np.flatnonzero(sel)
+                if not len(idx):
+                    continue
+                self.filter.iterate_spread_rad = it
+                try:
+                    sub, l_sub = self.update({k: v[idx] for k, v in cols.items()}, meas.take(idx), z[idx])
+                finally:
+                    self.filter.iterate_spread_rad = saved
+                for k, v in sub.items():
+                    out.setdefault(k, np.zeros((len(one_step),) + v.shape[1:]))[idx] = v
+                ll[idx] = l_sub
+            return out, ll
         if self.imm is None:
             r = self.filter.update(meas, cols["x"], cols["P"], z)
             return {"x": r.x, "P": r.P}, r.log_likelihood
@@ -649,7 +669,7 @@ class Tracker:
             hit_gain = np.zeros(N)
             if len(at):
                 rows = {k: v[at] for k, v in pred.items()}
-                new_cols, ll_rows = self._est.update(rows, meas_all.take(ad), z_all[ad])
+                new_cols, ll_rows = self._est.update(rows, meas_all.take(ad), z_all[ad], one_step=c["group"][at] >= 0)
                 gain = np.log(pd) + ll_rows - log_clutter[ad]
                 if np.all(aw == 1.0):
                     for k in est_cols:
