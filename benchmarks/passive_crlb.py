@@ -27,7 +27,13 @@ For each seed of the simulator's ``passive-only`` scenario:
   error); the floor is every latency <= 10 s. Also reported with the strict
   definition (first CLEAR-MOT match within the 50 m cutoff);
 * false tracks per scan: confirmed tracks matched to no truth, averaged over
-  the evaluation steps (10 Hz truth grid); the floor is <= 0.1.
+  the evaluation steps (10 Hz truth grid); the floor is <= 0.1. CLEAR-MOT
+  matches within the 50 m cutoff, so a track *of* a drone that is more than
+  50 m off counts as false (and its drone as missed): a far drone beyond the
+  acoustic arrays is seen in azimuth only and its height is the prior's.
+  ``false_tracks_per_step_latency_gate`` counts, beside it, the confirmed
+  tracks matched to no drone within the latency gate (150 m; the same
+  definition of "a track of that drone" as the latency's): tracks of nothing.
 """
 from __future__ import annotations
 
@@ -106,6 +112,7 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
     table = TruthTable.from_states(sc.truth)
     scores = evaluate_tracks(table, ours.tracks, cutoff_m=cutoff_m, record_matches=True)
     s = scores.summary()
+    s_gate = evaluate_tracks(table, ours.tracks, cutoff_m=cutoff_m, match_threshold_m=latency_gate_m).summary()
     m = scores.matches
     pos = np.array([x[4] for x in m]).reshape(-1, 3)
     bound = crlb_rmse_m(sc.site, pos) if len(m) else np.zeros(0)
@@ -135,6 +142,7 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         "seed": seed,
         "n_drones": s["n_truth"],
         **C.metric_subset(s),
+        "false_tracks_per_step_latency_gate": s_gate["false_tracks_per_step"],
         "nees_pos_mean": s["nees_pos_mean"],
         "nees_pos_interval_95": s["nees_pos_interval_95"],
         "crlb_rmse_m": float(np.sqrt(np.mean(bound[fin] ** 2))) if np.any(fin) else None,
