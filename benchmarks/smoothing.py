@@ -172,6 +172,9 @@ def section_passive(quick: bool):
     t0 = time.perf_counter()
     seg = _smooth(site, dets, rows)  # the headline smoother
     t_seg = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    seg_off = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, reassociate=False, **SMOOTHER)
+    t_seg_off = time.perf_counter() - t0
     rts = rts_smooth_tracks(rows, motion=motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
     vscales = {trk: (r.q_vertical_scale or 1.0) for trk, r in rep.results.items()}
@@ -255,6 +258,27 @@ def section_passive(quick: bool):
         "nees_pos_per_track": {str(trk): round(nees(*errors(seg.tracks, {trk: m}), 3), 3)
                                for trk, m in match_all.items()},
     }
+    # the headline smoother without smoothing-time re-association (the tracker's associations kept)
+    eo, Po = errors(seg_off.tracks, match)
+    olo3, ohi3, _ = nees_interval_correlated(nees_series(seg_off.tracks, match, 3), 3)
+    olo6, ohi6, _ = nees_interval_correlated(nees_series(seg_off.tracks, match, 6), 6)
+    re_stats = dict(seg.reassociation or {})
+    changes = re_stats.pop("changes", [])
+    # evaluation only: is each moved detection now on the track of the object that produced it?
+    obj_of = {trk: TT.ids[m[0]] for trk, m in match_all.items()}
+    truth_of = {d.id: d.extra.get("truth_id") for d in dets}
+    right = sum(1 for c in changes if truth_of.get(c["detection"]) == obj_of.get(c["to_track"]))
+    no_reassociation = {
+        "rmse_smoothed_m": rmse(eo), "ratio_over_filter": rmse(eo) / rmse(ef), "ratio_over_rts": rmse(eo) / rmse(er),
+        "ratio_over_pcrlb": rmse(eo) / pcrlb_fixed, "nees_pos": nees(eo, Po, 3), "nees6": nees(eo, Po, 6),
+        "nees_pos_interval_95_correlated": [olo3, ohi3], "nees6_interval_95_correlated": [olo6, ohi6],
+        "nees_pos_per_track": {str(trk): round(nees(*errors(seg_off.tracks, {trk: m}), 3), 3)
+                               for trk, m in match.items()},
+        "smooth_s": t_seg_off,
+    }
+    reassociation = {**re_stats, "moved_detections_on_their_objects_track": right,
+                     "moved_detections": len(changes),
+                     "scans": sorted({(c["sensor"], round(c["t"], 3)) for c in changes})}
     unsmoothed = {}
     for trk, m in not_smoothed.items():
         r = seg.results.get(trk)
@@ -289,6 +313,8 @@ def section_passive(quick: bool):
         "nees_effective_rows_pos_6d": [neff3, neff6],
         "nees_pos_per_track": per_track_g,
         "segment_smooth_s": t_seg,
+        "reassociation": reassociation,
+        "no_reassociation": no_reassociation,
         "fixed_q": {"rmse_smoothed_m": rmse(ex), "ratio_over_filter": rmse(ex) / rmse(ef),
                     "ratio_over_rts": rmse(ex) / rmse(er), "ratio_over_pcrlb": rmse(ex) / pcrlb_fixed,
                     "nees_pos": nees(ex, Px, 3), "nees6": nees(ex, Px, 6),

@@ -2,7 +2,7 @@
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
                        [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
-                       [--q-segment-s 4]
+                       [--q-segment-s 4] [--no-reassociate] [--reassociation-margin 2.944]
 
 The process noise is estimated per 4 s segment of each track by default
 (``--q-segment-s``; ``--q-segment-s 0`` or ``--adapt-q`` use one fixed CV model
@@ -14,6 +14,13 @@ state and covariance replaced by the smoothed ones (``"smoothed": true`` in
 the row; rows of tracks that could not be smoothed are written unchanged).
 ``--rts`` writes the Rauch–Tung–Striebel baseline instead (filter rows only,
 no detections used).
+
+By default the smoother re-associates contested scans (two tracks close in
+one sensor's measurement space, detections swapped by the tracker) against
+the smoothed tracks and re-smooths the tracks that change; a changed row's
+``detections`` lists the ids it now uses and its ``reassociated`` field the
+``[filter id, smoothed id]`` pairs. ``--no-reassociate`` keeps the tracker's
+associations.
 
 stderr: each bad input line (file:line: field: message), each smoothing
 issue (track, detection, sensor: message), then one JSON summary line.
@@ -56,6 +63,11 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
                         help="the process noise varies along each track: horizontal/vertical scales per segment of "
                              "this many seconds, by regularised marginal likelihood (default 4; 0 = one fixed model; "
                              "without it, --adapt-q selects the fixed model with one scale per track)")
+    parser.add_argument("--no-reassociate", action="store_true",
+                        help="keep the tracker's associations: no smoothing-time re-association of contested scans "
+                             "(default: re-associate, see docs/smoothing.md; smoothing only)")
+    parser.add_argument("--reassociation-margin", type=float, default=None,
+                        help="log-evidence gain a re-associated run of scans needs (default ln 19 = 2.94)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
     parser.add_argument("--time-limit-s", type=float, default=30.0, help="wall-clock limit per track (s)")
 
@@ -92,6 +104,9 @@ def _check(args):
     seg = getattr(args, "q_segment_s", None)
     if seg is not None and not (seg >= 0):
         raise ValueError(f"--q-segment-s must be >= 0 (0 = one fixed model), got {seg}")
+    margin = getattr(args, "reassociation_margin", None)
+    if margin is not None and not (margin >= 0):
+        raise ValueError(f"--reassociation-margin must be >= 0, got {margin}")
 
 
 def motion_from_args(args):
@@ -114,13 +129,17 @@ def smooth_rows(site, detections, tracks, args):
     scales = ADAPT_Q_SCALES if adapt and seg is None else None
     rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
                         max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales,
-                        q_segment_s=seg)
+                        q_segment_s=seg, reassociate=not getattr(args, "no_reassociate", False),
+                        reassociation_margin=getattr(args, "reassociation_margin", None))
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
                **({"q_scale": {str(k): r.q_scale for k, r in rep.results.items()}} if scales else {}),
                "q_segment_s": seg,
                "iterations": {str(k): r.solve.iterations for k, r in rep.results.items() if r.solve is not None},
                "issues": len(rep.issues)}
+    if rep.reassociation is not None:
+        summary["reassociation"] = {k: (round(v, 3) if isinstance(v, float) else v)
+                                    for k, v in rep.reassociation.items() if k != "changes"}
     return rep.tracks, rep.issues, summary
 
 

@@ -9,9 +9,12 @@ degrees at the API, radians inside the factors.
 * :func:`calibrate_sensors` — per-sensor azimuth bias / position error (:mod:`.calibration`).
 * :func:`locate_emitter` — static pilot emitter from RF bearings (:mod:`.emitter`).
 * :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
+* smoothing-time re-association of contested scans, on by default in :func:`smooth_tracks`
+  (:mod:`.reassociation`).
 """
 from .batch import (
     DEFAULT_Q_SEGMENT_S,
+    DEFAULT_REASSOCIATE,
     ScaledMotion,
     SmoothedTrack,
     SmoothingIssue,
@@ -36,6 +39,7 @@ from .rts import rts_smooth, rts_smooth_tracks
 
 __all__ = [
     "DEFAULT_Q_SEGMENT_S",
+    "DEFAULT_REASSOCIATE",
     "CalibrationResult",
     "EmitterEstimate",
     "FixedLagSmoother",

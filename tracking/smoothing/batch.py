@@ -44,6 +44,7 @@ from .engine import KERNELS, LeastSquaresProblem, SolveResult
 from .factors import motion_rows
 
 __all__ = [
+    "DEFAULT_REASSOCIATE",
     "MERGE_TOL_S",
     "SmoothedTrack",
     "SmoothingIssue",
@@ -61,6 +62,8 @@ MERGE_TOL_S = 1e-6
 # s: default segment length of the per-segment process-noise scales (``q_segment_s``); the acceptance
 # figures of docs/smoothing.md are measured with it. ``q_segment_s=None`` selects one fixed model per run.
 DEFAULT_Q_SEGMENT_S = 4.0
+#: smoothing-time re-association of contested scans (:mod:`.reassociation`) is on by default
+DEFAULT_REASSOCIATE = True
 
 
 def default_motion():
@@ -101,15 +104,28 @@ class SmoothedTrack:
     issues: tuple = ()
     q_scale: float | None = None
     q_vertical_scale: float | None = None
+    #: the solution at every state time (not only the snapshots): times (K,) s, means (K, 6), marginal
+    #: covariances (K, 6, 6), ENU m and m/s; None when not smoothed. Used by smoothing-time re-association.
+    state_t: np.ndarray | None = field(default=None, repr=False, compare=False)
+    state_x: np.ndarray | None = field(default=None, repr=False, compare=False)
+    state_P: np.ndarray | None = field(default=None, repr=False, compare=False)
+    #: the motion model of the final graph (per-step scales included), to re-solve the same graph
+    final_motion: Any = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
 class SmoothingReport:
-    """All tracks: rows in input order per track, per-track results, every issue."""
+    """All tracks: rows in input order per track, per-track results, every issue.
+
+    ``reassociation``: what smoothing-time re-association did (:mod:`.reassociation`), or None when it was
+    off: ``{"passes", "candidate_scans", "reassigned_detections", "reassigned_scans", "resmoothed_tracks",
+    "seconds", "changes": [...]}``.
+    """
 
     tracks: list[TrackState]
     results: dict[Any, SmoothedTrack]
     issues: list[SmoothingIssue] = field(default_factory=list)
+    reassociation: dict | None = None
 
 
 @dataclass
@@ -393,6 +409,7 @@ def segment_q_em(
     tol: float = 0.05,
     prior_weight: float = 2.0,
     min_dt_s: float = 1e-3,
+    warm: tuple | None = None,
 ):
     r"""Per-segment process-noise scales of maximum marginal likelihood (type-II ML, fixed-point iteration).
 
@@ -417,6 +434,10 @@ def segment_q_em(
     unregularised fixed point does on a straight, poorly observed flight:
     measured on the passive-only scenario). Steps shorter than
     ``min_dt_s`` (simultaneous detections) are left out of the sums.
+    ``warm``: ``(scales (K-1, 2), x (K*6,))`` of an earlier run on the same
+    state times (re-smoothing after re-association): the iteration starts
+    from those scales and that solution instead of scale 1 and the rows.
+
     Returns ``(problem, graph, result, scales (K-1, 2), iterations)`` or None
     when the track cannot be smoothed this way.
     """
@@ -425,7 +446,14 @@ def segment_q_em(
     graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation)
     if graph.n_detections < 2 or len(graph.t_s) < 3:
         return None
-    result = problem.solve(max_iterations=max_iterations, time_limit_s=time_limit_s)
+    lam = np.ones((len(graph.t_s) - 1, 2))
+    x_start = None
+    if warm is not None and np.shape(warm[0]) == lam.shape and np.size(warm[1]) == problem.flat_initial().size:
+        lam = np.asarray(warm[0], float).copy()
+        x_start = np.asarray(warm[1], float).ravel()
+        problem = LeastSquaresProblem()
+        graph = add_track_graph(problem, site, snaps, det_by_id, motion, kernel, prior_inflation, q_step_scales=lam)
+    result = problem.solve(x0=x_start, max_iterations=max_iterations, time_limit_s=time_limit_s)
     dt = np.diff(graph.t_s)
     Aa, Ab = motion_rows(motion, dt)
     Wbar = Ab
@@ -435,7 +463,6 @@ def segment_q_em(
     seg = np.floor((graph.t_s[:-1] - graph.t_s[0]) / float(segment_s)).astype(np.int64)
     use = (dt >= min_dt_s).astype(float)
     n_seg = int(seg.max()) + 1
-    lam = np.ones((len(dt), 2))
     it = 0
     for it in range(1, em_iterations + 1):
         if time.perf_counter() - start > time_limit_s or result.stop == "time_limit":
@@ -598,7 +625,7 @@ def smooth_track(
             if ok and len(h_grid) > 1:
                 sweep([(h, best[1][1]) for h in h_grid])
     _, (scale, vscale), problem, graph, result = best
-    rows, issues = _finish(track, problem, graph, result, time_limit_s, snaps)
+    rows, issues, sol = _finish(track, problem, graph, result, time_limit_s, snaps)
     if rows is None:
         return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
     if scale is not None:
@@ -606,8 +633,10 @@ def smooth_track(
         if vscale is not None:
             add["q_vertical_scale"] = float(vscale)
         rows = [replace(r, extra={**r.extra, **add}) for r in rows]
+    final = motion if scale is None else (ScaledMotion(motion, scale) if vscale is None
+                                          else ScaledMotion(motion, scale, vscale))
     return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues), q_scale=scale,
-                         q_vertical_scale=vscale)
+                         q_vertical_scale=vscale, final_motion=final, **sol)
 
 
 def _finish(track, problem, graph, result, time_limit_s, snaps):
@@ -623,18 +652,19 @@ def _finish(track, problem, graph, result, time_limit_s, snaps):
             raise ValueError("marginal covariances are not positive definite")
     except ValueError as exc:
         issues.append(SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track))
-        return None, issues
+        return None, issues, {}
     X = problem.value(result.x, graph.state_vars)
     var_pos = {int(v): i for i, v in enumerate(graph.state_vars)}
-    return _rows(graph, X, P, var_pos), issues
+    return _rows(graph, X, P, var_pos), issues, {"state_t": np.asarray(graph.t_s, float), "state_x": X,
+                                                 "state_P": P}
 
 
 def _smooth_track_segments(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation,
-                           segment_s):
+                           segment_s, warm=None):
     track = snaps[0].track
     try:
         out = segment_q_em(site, snaps, det_by_id, motion, kernel, prior_inflation, segment_s, max_iterations,
-                           time_limit_s)
+                           time_limit_s, warm=warm)
     except ValueError as exc:
         graph = add_track_graph(LeastSquaresProblem(), site, snaps, det_by_id, motion, kernel, prior_inflation)
         issues = list(graph.issues) + [SmoothingIssue(f"degenerate geometry ({exc}): filter rows kept", track)]
@@ -644,13 +674,14 @@ def _smooth_track_segments(site, snaps, det_by_id, motion, kernel, max_iteration
         return smooth_track(site, snaps, det_by_id, motion, kernel, max_iterations, time_limit_s, prior_inflation,
                             q_segment_s=None)
     problem, graph, result, lam, _its = out
-    rows, issues = _finish(track, problem, graph, result, time_limit_s, snaps)
+    rows, issues, sol = _finish(track, problem, graph, result, time_limit_s, snaps)
     if rows is None:
         return SmoothedTrack(track, list(snaps), False, result, graph.n_detections, tuple(issues))
     step = np.clip(np.searchsorted(graph.t_s, [r.t for r in rows], side="right") - 2, 0, len(lam) - 1)
     rows = [replace(r, extra={**r.extra, "q_segment_scales": [float(lam[k, 0]), float(lam[k, 1])]})
             for r, k in zip(rows, step)]
-    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues))
+    return SmoothedTrack(track, rows, True, result, graph.n_detections, tuple(issues),
+                         final_motion=StepScaledMotion(motion, lam), **sol)
 
 
 def smooth_tracks(
@@ -666,11 +697,25 @@ def smooth_tracks(
     q_scales: Sequence[float] | None = None,
     q_vertical_scales: Sequence[float] | None = None,
     q_segment_s: float | None = DEFAULT_Q_SEGMENT_S,
+    reassociate: bool = DEFAULT_REASSOCIATE,
+    reassociation_margin: float | None = None,
+    reassociation_passes: int = 4,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
     The process noise is per segment of ``q_segment_s`` seconds by default
     (4 s, see :func:`smooth_track`); ``q_segment_s=None`` uses one fixed model.
+
+    ``reassociate`` (default on, :data:`DEFAULT_REASSOCIATE`): after smoothing
+    every track, re-solve the scans whose detections several smoothed tracks
+    use against the smoothed (leave-one-out) states, accept a re-assignment of
+    a run of scans when the tracks' evidence rises by at least
+    ``reassociation_margin`` (natural log; default
+    :data:`reassociation.DEFAULT_MARGIN` = ln 19), re-smooth the tracks that
+    changed, and repeat (at most ``reassociation_passes`` passes) until nothing
+    changes (:mod:`.reassociation`). Changed rows list the detection ids they
+    now use and ``extra["reassociated"]`` the ``[filter id, smoothed id]``
+    pairs; ``SmoothingReport.reassociation`` counts what was done.
 
     Rows with status ``deleted`` are passed through. Output keeps the input
     row order. ``total_time_limit_s`` bounds the whole run: tracks left when
@@ -697,4 +742,62 @@ def smooth_tracks(
         issues.extend(res.issues)
         for i, s in zip(order, res.states):
             out[i] = s
-    return SmoothingReport(out, results, issues)
+    stats = None
+    if reassociate:
+        from .reassociation import DEFAULT_MARGIN, reassociation_pass
+
+        margin = DEFAULT_MARGIN if reassociation_margin is None else float(reassociation_margin)
+        t_re = time.perf_counter()
+        orders = {track: sorted(idx, key=lambda i: rows[i].t) for track, idx in per_track.items() if track in results}
+        rows_by_track = {track: [rows[i] for i in o] for track, o in orders.items()}
+        stats = {"passes": 0, "margin": margin, "contested_scans": 0, "proposals": 0, "runs": 0, "runs_tested": 0,
+                 "runs_accepted": 0, "reassigned_detections": 0, "reassigned_scans": 0, "resmoothed_tracks": [],
+                 "changes": []}
+        scans_changed = set()
+        only = None
+        for _ in range(int(reassociation_passes)):
+            if total_time_limit_s is not None and time.perf_counter() - start > total_time_limit_s:
+                stats["stopped"] = f"total time limit {total_time_limit_s:g} s spent"
+                break
+            if sum(1 for r in results.values() if r.smoothed) < 2:
+                break  # nothing two tracks could share
+            new_rows, changes, st = reassociation_pass(site, det_by_id, rows_by_track, results, kernel,
+                                                       prior_inflation, margin, time_limit_s=time_limit_s,
+                                                       only_tracks=only)
+            stats["passes"] += 1
+            if stats["passes"] == 1:
+                stats["contested_scans"] = st["contested_scans"]
+            for k in ("proposals", "runs", "runs_tested", "runs_accepted"):
+                stats[k] += st[k]
+            if not new_rows:
+                break
+            stats["reassigned_detections"] += len(changes)
+            stats["changes"].extend(c.to_dict() for c in changes)
+            scans_changed.update((c.sensor, c.t) for c in changes)
+            only = set(new_rows)
+            for track, trows in new_rows.items():
+                rows_by_track[track] = trows
+                prev = results[track]
+                if q_segment_s is not None and isinstance(prev.final_motion, StepScaledMotion):
+                    # warm: from the first smoothing's segment scales and solution (same state times)
+                    res = _smooth_track_segments(site, sorted(trows, key=lambda r: r.t), det_by_id,
+                                                 default_motion() if motion is None else motion, kernel,
+                                                 max_iterations, time_limit_s, prior_inflation, float(q_segment_s),
+                                                 warm=(prev.final_motion.scales, prev.state_x))
+                else:
+                    res = smooth_track(site, trows, det_by_id, motion, kernel, max_iterations, time_limit_s,
+                                       prior_inflation, q_scales, q_vertical_scales, q_segment_s)
+                if not res.smoothed:
+                    # keep the tracker's association for a track that cannot be smoothed with the new one
+                    issues.append(SmoothingIssue("not smoothed after re-association: its first smoothing kept",
+                                                 track))
+                    rows_by_track[track] = [rows[i] for i in orders[track]]
+                    continue
+                results[track] = res
+                if track not in stats["resmoothed_tracks"]:
+                    stats["resmoothed_tracks"].append(track)
+                for i, s in zip(orders[track], res.states):
+                    out[i] = s
+        stats["reassigned_scans"] = len(scans_changed)
+        stats["seconds"] = time.perf_counter() - t_re
+    return SmoothingReport(out, results, issues, stats)
