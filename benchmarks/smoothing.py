@@ -5,7 +5,9 @@ shorter runs, same code). Prints one JSON object per section and a summary.
 
 Sections
 --------
-passive   passive-only scenario: filter vs RTS vs factor graph vs smoothing PCRLB; NEES
+passive   passive-only scenario: filter vs RTS vs factor graph vs smoothing PCRLB; NEES; what the
+          smoothing-time re-association did ("reassociation", with a truth check of the moved
+          detections, evaluation only) and the headline smoother without it ("no_reassociation")
 bias      one RF sensor's azimuth biased by 3 deg: recovered bias, RMSE with calibration vs unbiased
 outliers  5% of bearings replaced by uniform outliers: robust vs non-robust vs clean
 emitter   static pilot emitter from 60 s of RF bearings from three sensors
