@@ -29,9 +29,12 @@ Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
 
 **Missing, not zero.** E_m is ``None`` (missing) when no sensor of that type
 covered the track long enough to expect a detection (``e_m < min_expected``
-and nothing was received), for a silent camera at night (darkness, not absence,
-explains the silence; a camera with ``night_vision``/``thermal`` in its
-``extra`` is exempt; detections it does make at night are used), and for RF when RF is
+and nothing was received), for a silent camera (by day as at night: a camera
+images birds as well as drones, so its silence on a resolvable track says "no
+object there" -- a misplaced track, occlusion -- not "not a drone"; at night
+darkness explains it too; the detections a daylight camera does make at night
+are used, ``camera_at_night="used"``, the default: the class label of a frame
+is as reliable at night, only fewer frames come), and for RF when RF is
 silent: a frequency-hopping, encrypted or autonomous drone emits nothing the DF
 sensor can classify, so RF silence is the FHSS blind spot of the paper, not
 evidence of absence. Acoustic silence is treated the same way by default:
@@ -39,7 +42,7 @@ ambient noise masks rotors, and when several targets share a bearing the
 tracker gives each report to one of them, so a silent array says little (on
 the fusion suite this raised the fused AUC slightly; see docs/fusion.md).
 Which modalities' silence is missing is ``silence_is_missing`` (default
-``("rf", "acoustic")``). **Silence with a stated model**: for such a modality also in
+``("rf", "acoustic", "visual")``). **Silence with a stated model**: for such a modality also in
 ``silent_drone_share`` (default ``{"rf": 0.2}``: one drone in five flies with no
 link the DF sensor can hear — FHSS it cannot follow, encrypted, autonomous) a
 covered, silent track gets the posterior instead of "missing":
@@ -49,9 +52,10 @@ Poisson miss of the :math:`e_m` expected reports), P(no report | not a drone) = 
 = p_0 / (1 + p_0)` at even prior odds (about 0.17 for s = 0.2 once e_m >= 5): weak
 evidence against a drone, never zero (an FHSS drone keeps a floor and the other
 modalities decide), stated rather than hidden. Set ``silent_drone_share={}`` for
-the silence-is-missing rule alone. Camera silence by day, with the track resolvable
-in the image, *is* evidence (E = 0). The reason for each missing modality is
-reported.
+the silence-is-missing rule alone. (Until 2026-12-12 camera silence by day, with
+the track resolvable, read as E = 0 and a daylight camera's night detections were
+dropped: ``silence_is_missing=("rf", "acoustic")``, ``camera_at_night="missing"``.)
+The reason for each missing modality is reported.
 
 Context C in [0, 1] (high = threatening):
 
@@ -102,7 +106,7 @@ SENSOR_TYPE_MODALITY = {v: k for k, v in MODALITY_SENSOR_TYPE.items()}
 SILENCE_REASON = {
     "rf": "rf silent (FHSS/encrypted/no link)",
     "acoustic": "acoustic silent (masked by noise or a neighbour)",
-    "visual": "camera silent",
+    "visual": "camera silent (no object there, not which kind)",
 }
 
 #: Camera classes that mean "a drone" (confidence read as drone likeness).
@@ -118,8 +122,10 @@ class EvidenceConfig:
     window_s: float = 10.0
     min_expected: float = 1.0
     hit_rate_exponent: float = 1.0
-    camera_at_night: str = "missing"  # "missing": daylight cameras unused at night; "used": their detections count
-    silence_is_missing: tuple[str, ...] = ("rf", "acoustic")
+    # "used": a daylight camera's night detections count (its night silence is missing either way);
+    # "missing": daylight cameras are not used at night at all (the behaviour before 2026-12-12).
+    camera_at_night: str = "used"
+    silence_is_missing: tuple[str, ...] = ("rf", "acoustic", "visual")
     silent_drone_share: Mapping[str, float] = field(default_factory=lambda: {"rf": 0.2})
     proximity_scale_m: float = 300.0
     closing_speed_scale_mps: float = 15.0
@@ -145,6 +151,8 @@ class EvidenceConfig:
     def __post_init__(self):
         if not self.window_s > 0:
             raise ValueError(f"window_s must be > 0, got {self.window_s}")
+        if self.camera_at_night not in ("used", "missing"):
+            raise ValueError(f"camera_at_night must be 'used' or 'missing', got {self.camera_at_night!r}")
         for m, share in dict(self.silent_drone_share).items():
             if m not in MODALITY_SENSOR_TYPE or not 0.0 <= float(share) <= 1.0:
                 raise ValueError(f"silent_drone_share: {m!r} must be a modality (rf, acoustic, visual) "

@@ -111,19 +111,39 @@ def test_camera_bird_class_reads_as_low_drone_likeness_and_rf_silence_is_weak_ev
         EvidenceConfig(silent_drone_share={"rf": 1.5})
 
 
-def test_silent_camera_is_missing_at_night_and_zero_evidence_by_day():
+def test_silent_camera_is_missing_by_day_and_at_night_and_the_old_rule_read_it_as_zero():
     # 160 m out: a 0.35 m drone spans 1000 * 0.35 / 160 = 2.2 px >= 2 px, so the camera could resolve it.
     snaps, dets = _flight((0, 160, 14), (0, -1, 0), dets_per_step=[_rf(0.9)])
     b_night, b_day = EvidenceBuilder(_site(time_of_day_h=23.0), dets), EvidenceBuilder(_site(time_of_day_h=12.0), dets)
     night = [b_night.update(s) for s in snaps][-1]
     day = [b_day.update(s) for s in snaps][-1]
     assert night.visual is None and night.missing["visual"].startswith("night")
-    assert day.visual == 0.0
+    # By day the camera expected 0.9 * 10 s / 1 s = 9 frames and saw nothing. A camera images birds
+    # as well as drones (P(silent | drone) = P(silent | bird) = e^-9), so the likelihood ratio of its
+    # silence between the two is 1: "no object there", not "not a drone" -> missing, not 0.
+    assert day.visual is None and day.missing["visual"].startswith("camera silent")
+    assert day.counts["visual"] == (0, pytest.approx(9.0))
+    old = EvidenceBuilder(_site(time_of_day_h=12.0), dets, EvidenceConfig(silence_is_missing=("rf", "acoustic")))
+    assert [old.update(s) for s in snaps][-1].visual == 0.0  # the rule before 2026-12-12
     # 1 km out the same camera cannot resolve a small drone: its silence is "not in coverage".
     snaps_far, _ = _flight((0, 1000, 100), (0, -10, 0))
     b_far = EvidenceBuilder(_site(time_of_day_h=12.0), dets)
     far = [b_far.update(s) for s in snaps_far][-1]
     assert far.visual is None and far.missing["visual"] == "not in coverage"
+
+
+def test_a_silent_camera_is_renormalised_away_not_read_as_zero():
+    # Two tracks on the same resolvable path, RF 0.9 on one, nothing on the other: the camera's
+    # silence must not move either score (it is renormalised away), so T is Eq. 2 over R and C.
+    from droneshield.fusion.score import PAPER_WEIGHTS, fuse
+
+    snaps, dets = _flight((0, 160, 14), (0, -1, 0), dets_per_step=[_rf(0.9)])
+    b = EvidenceBuilder(_site(), dets)
+    ev = [b.update(s) for s in snaps][-1]
+    assert ev.visual is None and ev.rf is not None and ev.context is not None
+    w = PAPER_WEIGHTS.as_dict()
+    expect = (w["rf"] * ev.rf + w["context"] * ev.context) / (w["rf"] + w["context"])
+    assert fuse(ev.as_dict()).threat == pytest.approx(expect, abs=1e-12)
 
 
 def test_context_rises_with_proximity_and_closing_speed():
@@ -166,16 +186,37 @@ def test_assess_rows_say_what_was_renormalised_and_escalate_an_inbound_drone():
     assert last.alert == "CRITICAL"
 
 
-def test_daylight_camera_is_missing_at_night_and_a_night_vision_camera_is_used():
+def test_daylight_camera_detections_count_at_night_and_the_old_rule_dropped_them():
     snaps, dets = _flight((0, 1000, 100), (0, -10, 0), dets_per_step=[_cam(0.5, "drone")])
     night = {"environment": {"time_of_day": "night"}}
+    # 1 km out a 0.35 m drone spans 0.35 px: no frame expected (e = 0), so h = 1 and V = q = 0.5.
     b = EvidenceBuilder(Site(_site().sensors, HQ, extra=night), dets)
     ev = [b.update(s) for s in snaps][-1]
-    assert ev.visual is None and ev.missing["visual"] == "night: daylight cameras are blind"
+    assert ev.visual == pytest.approx(0.5) and "visual" not in ev.missing
+    b_old = EvidenceBuilder(Site(_site().sensors, HQ, extra=night), dets, EvidenceConfig(camera_at_night="missing"))
+    ev_old = [b_old.update(s) for s in snaps][-1]
+    assert ev_old.visual is None and ev_old.missing["visual"] == "night: daylight cameras are blind"
     thermal = tuple(replace(x, extra={"thermal": True}) if x.type == "camera" else x for x in _site().sensors)
-    b2 = EvidenceBuilder(Site(thermal, HQ, extra=night), dets)
+    b2 = EvidenceBuilder(Site(thermal, HQ, extra=night), dets, EvidenceConfig(camera_at_night="missing"))
     ev2 = [b2.update(s) for s in snaps][-1]
     assert ev2.visual == pytest.approx(0.5) and "visual" not in ev2.missing
+    with pytest.raises(ValueError, match="camera_at_night"):
+        EvidenceConfig(camera_at_night="sometimes")
+
+
+def test_night_frames_of_a_resolvable_track_give_label_likeness_times_hit_rate():
+    # 160 m out (resolvable, 9 frames expected in the 10 s window), night: the camera sees every
+    # third frame (k = 0, 3, 6, 9 -> 4 of 9 in the window): V = q * h = 0.6 * 4 / 9 for "drone"
+    # labels; (1 - 0.6) / 2 * 4 / 9 for "bird" labels. Silent frames at night are not evidence.
+    night = Site(_site().sensors, HQ, extra={"environment": {"time_of_day": "night"}})
+    for cls, q in (("drone", 0.6), ("bird", 0.2)):
+        cam = lambda k, t, p, cls=cls: (Detection(t, "cam", f"cam{k}", confidence=0.6, bbox=(630, 350, 650, 370), cls=cls)
+                                        if k % 3 == 0 else None)
+        snaps, dets = _flight((0, 160, 14), (0, -1, 0), dets_per_step=[cam])
+        b = EvidenceBuilder(night, dets)
+        ev = [b.update(s) for s in snaps][-1]
+        assert ev.counts["visual"] == (4, pytest.approx(9.0))
+        assert ev.visual == pytest.approx(q * 4 / 9)
 
 
 def test_asset_entry_time_solves_the_straight_line_crossing_of_the_radius():
