@@ -217,3 +217,28 @@ def test_per_track_scales_and_invalid_segment_lengths_are_refused_with_the_defau
     for bad in (0.0, -4.0):
         with pytest.raises(ValueError, match="q_segment_s must be > 0"):
             smooth_tracks(site, dets, rows, motion=CV, q_segment_s=bad)
+
+
+def test_smoother_uses_adsb_reports_given_as_lat_lon_like_the_tracker():
+    # The simulator writes ADS-B reports as WGS84 lat/lon/alt (no ENU position); the
+    # tracker converts them about the site origin, and so must the smoother: before,
+    # every ADS-B detection of the cooperative aircraft's track was an issue
+    # ("lacks an ENU position") and the track was smoothed without them.
+    from droneshield.core.frames import with_enu_position
+    from droneshield.sim.scenario import load_scenario, simulate
+    from droneshield.tracking import track_file
+    from droneshield.tracking.smoothing import smooth_tracks
+
+    sim = simulate(load_scenario("default").with_duration(20.0))
+    adsb = [d for d in sim.detections if d.sensor == "adsb1"]
+    assert adsb and all(d.position is None and d.lat is not None for d in adsb)
+    enu = with_enu_position(adsb[0], sim.site)
+    assert enu.position is not None and np.linalg.norm(enu.position) < 20_000.0
+    rf = next(d for d in sim.detections if d.sensor.startswith("rf"))
+    assert with_enu_position(rf, sim.site) is rf  # not an ADS-B report: unchanged
+    rows = track_file(sim.site, sim.detections)
+    report = smooth_tracks(sim.site, sim.detections, rows)
+    assert not [i for i in report.issues if "ENU position" in str(i)]
+    ids = {d.id for d in adsb}
+    used = {i for r in report.tracks if r.status == "confirmed" for i in r.detections}
+    assert used & ids  # the aircraft's smoothed rows still list its ADS-B reports

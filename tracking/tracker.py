@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import bisect
 import copy
-import dataclasses
 import math
 import time
 from collections import deque
@@ -422,21 +421,11 @@ class Tracker:
 
     def _with_enu_position(self, d):
         """ADS-B reports given as lat/lon/alt get their ENU position about the site origin."""
-        if not isinstance(d, Detection) or d.position is not None or self.site.origin is None:
+        if not isinstance(d, Detection):
             return d
-        s = self._sensors.get(d.sensor)
-        if s is None or s.type != "adsb" or d.lat is None or d.lon is None or d.alt_m is None:
-            return d
-        try:
-            lat, lon, alt = float(d.lat), float(d.lon), float(d.alt_m)
-        except (TypeError, ValueError):
-            return d
-        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 90:
-            return d
-        from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
+        from droneshield.core.frames import with_enu_position
 
-        p = geodetic_to_enu(lat, lon, alt, GeodeticOrigin(*self.site.origin))
-        return dataclasses.replace(d, position=tuple(float(v) for v in p))
+        return with_enu_position(d, self.site, self._sensors)
 
     def _check(self, d) -> str | None:
         if not isinstance(d, Detection):

@@ -152,8 +152,14 @@ def _spd(P: np.ndarray, floor: float = 1e-6) -> np.ndarray:
     return (V * np.maximum(w, floor)) @ V.T
 
 
-def _detection_index(detections: Iterable[Detection]) -> dict[Any, Detection]:
-    return {d.id: d for d in detections}
+def _detection_index(detections: Iterable[Detection], site: Site | None = None) -> dict[Any, Detection]:
+    """Detections by id; with ``site``, ADS-B lat/lon/alt reports get their ENU position (as the tracker does)."""
+    if site is None:
+        return {d.id: d for d in detections}
+    from droneshield.core.frames import with_enu_position
+
+    sensors = site.sensors_by_id()
+    return {d.id: with_enu_position(d, site, sensors) for d in detections}
 
 
 def _initial_states(snaps: Sequence[TrackState], t_s: np.ndarray) -> np.ndarray:
@@ -721,7 +727,7 @@ def smooth_tracks(
     row order. ``total_time_limit_s`` bounds the whole run: tracks left when
     it is spent keep their filter rows (with an issue each).
     """
-    det_by_id = _detection_index(detections)
+    det_by_id = _detection_index(detections, site)
     rows = list(tracks)
     per_track: dict[Any, list[int]] = defaultdict(list)
     for i, r in enumerate(rows):

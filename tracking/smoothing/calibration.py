@@ -88,7 +88,10 @@ def calibrate_sensors(
     fits has 1) are left out and the problem is solved again, up to
     ``max_rejection_rounds`` times; each is reported. ``None`` keeps every track.
     """
-    dets = list(detections)
+    from droneshield.core.frames import with_enu_position
+
+    sensors_by_id = site.sensors_by_id()
+    dets = [with_enu_position(d, site, sensors_by_id) for d in detections]
     det_by_id = {d.id: d for d in dets}
     rows = list(tracks)
     per: dict[Any, list[int]] = defaultdict(list)

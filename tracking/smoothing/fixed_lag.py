@@ -99,7 +99,11 @@ class FixedLagSmoother:
         ``detections``: the scan's detections (or an id -> Detection map); ids a
         row lists but that are not given are reported in :attr:`issues`.
         """
-        det_by_id = detections if isinstance(detections, Mapping) else {d.id: d for d in detections}
+        from droneshield.core.frames import with_enu_position
+
+        sensors = self.site.sensors_by_id()
+        pairs = detections.items() if isinstance(detections, Mapping) else ((d.id, d) for d in detections)
+        det_by_id = {k: with_enu_position(d, self.site, sensors) for k, d in pairs}
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         stamps = gtsam.FixedLagSmootherKeyTimestampMap()
