@@ -88,8 +88,8 @@ from typing import Any
 import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
 from scipy.optimize import linear_sum_assignment
-from scipy.stats import chi2
 
+from ..association import chi2_gate
 from ..measurements import measurement_for
 from .engine import robust_weight
 
@@ -307,7 +307,7 @@ def scan_costs(site: Site, det_by_id: Mapping[Any, Detection], results: Mapping[
         good = sign > 0
         S[~good] = np.eye(model.dim)
         nis = np.einsum("ni,ni->n", yb, np.linalg.solve(S, yb[..., None])[..., 0])
-        gate = float(chi2.ppf(gate_probability, model.dim))
+        gate = chi2_gate(model.dim, gate_probability)
         allowed = good & np.isfinite(nis) & ((nis <= gate) | (pa == pb))
         c = np.where(allowed, 0.5 * (nis + np.where(good, logdet, 0.0)), np.inf)
         pos = 0
