@@ -159,6 +159,8 @@ def metric_subset(summary: dict[str, Any]) -> dict[str, Any]:
         "rmse_m",
         "nees_mean",
         "nees_interval_95",
+        "nees_interval_95_correlated",
+        "nees_effective_samples",
         "false_tracks_per_step",
         "n_truth",
         "n_tracks",

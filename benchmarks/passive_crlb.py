@@ -18,7 +18,17 @@ For each seed of the simulator's ``passive-only`` scenario:
   the acoustic arrays' range: azimuths alone do not fix its height; the
   tracker's height prior does) are counted in ``crlb_unobservable_matches``
   and left out of both bounds and of ``rmse_m_same_matches``.
-* ``nees_mean`` (6-D) with its 95% chi-square interval;
+* ``nees_mean`` (6-D) with two 95% chi-square intervals. ``nees_interval_95``
+  treats every matched snapshot as an independent sample; a track's
+  consecutive snapshots share most of their detections, so their errors are
+  correlated and that interval is far too narrow (an exactly matched Kalman
+  filter's time average falls inside it in about 40% of runs,
+  ``tests/test_evaluation_metrics.py``). The floor is checked on
+  ``nees_interval_95_correlated``: the chi-square interval with the
+  effective sample size ``nees_effective_samples`` (each track's snapshots
+  divided by the integrated autocorrelation time of its NEES series), the
+  interval the smoothing benchmark uses; a matched filter falls inside it in
+  about 93% of runs;
 * confirmation latency: for each drone, the time from its entry into the
   coverage (``max_range_m``) of at least three sensors to the first confirmed
   track snapshot within ``--latency-gate-m`` (150 m) of it and nearer to it
@@ -27,13 +37,21 @@ For each seed of the simulator's ``passive-only`` scenario:
   error); the floor is every latency <= 10 s. Also reported with the strict
   definition (first CLEAR-MOT match within the 50 m cutoff);
 * false tracks per scan: confirmed tracks matched to no truth, averaged over
-  the evaluation steps (10 Hz truth grid); the floor is <= 0.1. CLEAR-MOT
-  matches within the 50 m cutoff, so a track *of* a drone that is more than
-  50 m off counts as false (and its drone as missed): a far drone beyond the
-  acoustic arrays is seen in azimuth only and its height is the prior's.
-  ``false_tracks_per_step_latency_gate`` counts, beside it, the confirmed
-  tracks matched to no drone within the latency gate (150 m; the same
-  definition of "a track of that drone" as the latency's): tracks of nothing.
+  the evaluation steps (10 Hz truth grid); the floor is <= 0.1.
+  ``false_tracks_per_step_latency_gate`` (the floor's figure) matches with
+  the latency's definition of "a track of that drone" (CLEAR-MOT within the
+  150 m latency gate): a false track is a track of nothing. The latency
+  floor and this one must use one definition: a snapshot that confirms a
+  drone cannot also be a false track. ``false_tracks_per_step`` (CLEAR-MOT
+  within the 50 m cutoff, reported beside it) also counts a drone's own
+  track while it is more than 50 m off, which a far drone's track must be
+  for its first tens of seconds: from RF azimuths alone (seed 1's D1, 1.6-1.9
+  km out) the horizontal posterior CRLB is 119 m 6 s after it enters
+  coverage, 89 m at 10 s and still 54 m at 20 s, so any track confirmed
+  within the latency floor is more than 50 m off much of that time.
+  ``far_snapshots`` counts those snapshots (nearest drone within the gate,
+  beyond the cutoff) and gives that drone's horizontal posterior CRLB there
+  (median, 10th percentile);
 """
 from __future__ import annotations
 
@@ -80,8 +98,36 @@ def pcrlb_along_truth(site, detections, table, q_mps2: float):
             continue
         idx = np.flatnonzero(ok)
         res = posterior_crlb(site, rt[idx], X[idx], q_mps2, sensor_of_row=[rs[i] for i in idx])
-        out[oid] = (res.t_s, res.rmse_pos_m)
+        out[oid] = (res.t_s, res.rmse_pos_m, np.sqrt(np.trace(res.covariance[:, :2, :2], axis1=1, axis2=2)))
     return out
+
+
+def far_snapshots(table, tracks, cutoff_m: float, gate_m: float, pc):
+    """Confirmed snapshots of a drone's track (nearest drone within ``gate_m``) that lie farther than
+    ``cutoff_m`` from it: their count, share of all such tracks' snapshots, and the drone's horizontal
+    posterior CRLB (m, RMS of the 2x2 position block) at those times (median, 10th percentile): the
+    geometry's limit on how close any estimator could be there."""
+    snaps = [s for s in tracks if s.status == "confirmed"]
+    if not snaps or not table.ids:
+        return {"n": 0, "share": 0.0, "horizontal_pcrlb_m_median": None, "horizontal_pcrlb_m_p10": None}
+    t = np.array([s.t for s in snaps])
+    p = np.array([s.position for s in snaps], float)
+    d = np.linalg.norm(table.at(t)[..., :3] - p[:, None, :], axis=-1)
+    d = np.where(np.isnan(d), np.inf, d)
+    j = np.argmin(d, axis=1)
+    dj = d[np.arange(t.size), j]
+    near = dj <= gate_m
+    off = near & (dj > cutoff_m)
+    bounds = []
+    for k in np.flatnonzero(off):
+        oid = table.ids[j[k]]
+        if oid not in pc:
+            continue
+        tb, _, bh = pc[oid]
+        bounds.append(bh[max(int(np.searchsorted(tb, t[k] + 1e-9)) - 1, 0)])
+    return {"n": int(off.sum()), "share": float(off.sum() / max(int(near.sum()), 1)),
+            "horizontal_pcrlb_m_median": float(np.median(bounds)) if bounds else None,
+            "horizontal_pcrlb_m_p10": float(np.percentile(bounds, 10)) if bounds else None}
 
 
 def first_confirmed_near(table, tracks, gate_m: float):
@@ -121,10 +167,11 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
     pc = pcrlb_along_truth(sc.site, sc.detections, table, q_mps2)
     pcb = []
     for t, oid, *_ in m:
-        tb, b = pc[oid]
+        tb, b, _ = pc[oid]
         k = max(int(np.searchsorted(tb, t + 1e-9)) - 1, 0)
         pcb.append(b[k])
     pcb = np.asarray(pcb)
+    far = far_snapshots(table, ours.tracks, cutoff_m, latency_gate_m, pc)
     entry = coverage_entry_s(sc.site, table)
     near = first_confirmed_near(table, ours.tracks, latency_gate_m)
     lat, lat_strict = {}, {}
@@ -143,8 +190,10 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         "n_drones": s["n_truth"],
         **C.metric_subset(s),
         "false_tracks_per_step_latency_gate": s_gate["false_tracks_per_step"],
+        "far_snapshots": far,
         "nees_pos_mean": s["nees_pos_mean"],
         "nees_pos_interval_95": s["nees_pos_interval_95"],
+        "nees_pos_interval_95_correlated": s["nees_pos_interval_95_correlated"],
         "crlb_rmse_m": float(np.sqrt(np.mean(bound[fin] ** 2))) if np.any(fin) else None,
         "rmse_m_same_matches": float(np.sqrt(np.mean(err[fin] ** 2))) if np.any(fin) else None,
         "crlb_unobservable_matches": int(np.sum(~fin)),
@@ -186,12 +235,18 @@ def main(argv=None) -> int:
             and r["confirm_latency_max_s"] <= 10.0),
         "every_drone_matched_within_10s_at_cutoff": all_(
             lambda r: r["confirm_latency_clear_mot_max_s"] is not None and r["confirm_latency_clear_mot_max_s"] <= 10.0),
-        "false_tracks_per_scan_le_0.1": all_(lambda r: r["false_tracks_per_step"] is not None
-                                             and r["false_tracks_per_step"] <= 0.1),
+        "false_tracks_per_scan_le_0.1": all_(lambda r: r["false_tracks_per_step_latency_gate"] is not None
+                                             and r["false_tracks_per_step_latency_gate"] <= 0.1),
+        "false_tracks_per_scan_le_0.1_at_cutoff": all_(lambda r: r["false_tracks_per_step"] is not None
+                                                       and r["false_tracks_per_step"] <= 0.1),
         "rmse_below_single_scan_crlb": all_(lambda r: r["rmse_m_same_matches"] is not None
                                             and r["rmse_m_same_matches"] < r["crlb_rmse_m"]),
-        "nees_inside_95_interval": all_(lambda r: r["nees_mean"] is not None
-                                        and r["nees_interval_95"][0] <= r["nees_mean"] <= r["nees_interval_95"][1]),
+        "nees_inside_95_interval": all_(
+            lambda r: r["nees_mean"] is not None and r["nees_interval_95_correlated"][0] is not None
+            and r["nees_interval_95_correlated"][0] <= r["nees_mean"] <= r["nees_interval_95_correlated"][1]),
+        "nees_inside_95_interval_independent_samples": all_(
+            lambda r: r["nees_mean"] is not None
+            and r["nees_interval_95"][0] <= r["nees_mean"] <= r["nees_interval_95"][1]),
     }
     C.emit({"benchmark": "passive_crlb", "scenario": "passive-only", "quick": bool(args.quick),
             "cutoff_m": args.cutoff_m, "pcrlb_q_mps2": args.pcrlb_q, "runs": runs, "acceptance": acceptance})

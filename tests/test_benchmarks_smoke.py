@@ -67,13 +67,20 @@ def test_bench_smoke_passive_crlb_reports_the_bound_and_latency(capsys):
     res = _run("passive_crlb", capsys)
     run = res["runs"][0]
     for key in ("rmse_m", "crlb_rmse_m", "pcrlb_rmse_m", "nees_mean", "nees_interval_95", "confirm_latency_s",
-                "false_tracks_per_step", "false_tracks_per_step_latency_gate"):
+                "false_tracks_per_step", "false_tracks_per_step_latency_gate", "nees_interval_95_correlated",
+                "nees_effective_samples", "far_snapshots"):
         assert key in run
+    # time-correlated snapshots: fewer effective samples than snapshots, a wider interval
+    assert run["nees_effective_samples"] > 0
+    lo, hi = run["nees_interval_95"]
+    clo, chi_ = run["nees_interval_95_correlated"]
+    assert clo <= lo and chi_ >= hi
     # a wider match gate can only match more tracks: fewer (or as many) false ones
     assert run["false_tracks_per_step_latency_gate"] <= run["false_tracks_per_step"] + 1e-12
     assert set(res["acceptance"]) == {"every_drone_confirmed_within_10s", "every_drone_matched_within_10s_at_cutoff",
-                                      "false_tracks_per_scan_le_0.1", "rmse_below_single_scan_crlb",
-                                      "nees_inside_95_interval"}
+                                      "false_tracks_per_scan_le_0.1", "false_tracks_per_scan_le_0.1_at_cutoff",
+                                      "rmse_below_single_scan_crlb", "nees_inside_95_interval",
+                                      "nees_inside_95_interval_independent_samples"}
 
 
 def test_bench_smoke_memory_stream_reports_start_and_end_rss(capsys):

@@ -168,6 +168,88 @@ def test_nees_of_consistent_errors_lies_inside_its_interval_and_inflated_errors_
             assert s["nees_mean"] == pytest.approx(6 * scale**2, rel=0.15)
 
 
+def _matched_model_kf_nees(rng, n_series, n_steps, dt_s=0.1, q_mps2=1.0, r_m=5.0, burn=20):
+    """6-D NEES series (n_steps - burn, n_series) of Kalman filters on CV truth they model exactly
+    (white-noise acceleration q per axis, position reports sigma r at 1/dt_s Hz), plus the errors
+    and covariances of the last step block for building track snapshots."""
+    F = np.array([[1.0, dt_s], [0.0, 1.0]])
+    Q = q_mps2 * np.array([[dt_s**3 / 3, dt_s**2 / 2], [dt_s**2 / 2, dt_s]])
+    L = np.linalg.cholesky(Q)
+    B = 3 * n_series  # three independent axes per series
+    x = np.zeros((B, 2))
+    x[:, 1] = rng.normal(0.0, 10.0, B)
+    xh = np.zeros((B, 2))
+    P = np.tile(np.diag([r_m**2, 100.0]), (B, 1, 1))
+    nees = np.zeros((n_steps, n_series))
+    errs = np.zeros((n_steps, n_series, 6))
+    covs = np.zeros((n_steps, n_series, 6))
+    for k in range(n_steps):
+        x = x @ F.T + rng.normal(size=(B, 2)) @ L.T
+        xh = xh @ F.T
+        P = F @ P @ F.T + Q
+        z = x[:, 0] + rng.normal(0.0, r_m, B)
+        S = P[:, 0, 0] + r_m**2
+        K = P[:, :, 0] / S[:, None]
+        xh = xh + K * (z - xh[:, 0])[:, None]
+        P = P - K[:, :, None] * P[:, 0, :][:, None, :]
+        e = x - xh
+        v = np.einsum("bi,bij,bj->b", e, np.linalg.inv(P), e)
+        nees[k] = v.reshape(n_series, 3).sum(axis=1)
+        errs[k] = np.concatenate([e[:, 0].reshape(n_series, 3), e[:, 1].reshape(n_series, 3)], axis=1)
+        covs[k] = np.concatenate([P[:, 0, 0].reshape(n_series, 3), P[:, 1, 1].reshape(n_series, 3)], axis=1)
+    return nees[burn:], errs[burn:], covs[burn:]
+
+
+def test_time_averaged_nees_of_a_matched_model_filter_needs_the_correlated_interval():
+    # 200 runs of 5 tracks x 400 snapshots of an exactly matched Kalman filter: each run's mean 6-D NEES
+    # must fall inside the effective-sample-size interval in ~95% of runs; the independent-samples interval
+    # (N = all snapshots) holds far fewer, because one track's consecutive errors are correlated
+    from scipy.stats import binom
+
+    from droneshield.tracking.smoothing.consistency import nees_interval_correlated
+
+    runs, tracks = 200, 5
+    nees, _, _ = _matched_model_kf_nees(np.random.default_rng(11), runs * tracks, 420)
+    inside_corr = inside_naive = 0
+    for r in range(runs):
+        series = [nees[:, r * tracks + k] for k in range(tracks)]
+        m = float(np.mean(np.concatenate(series)))
+        lo, hi, n_eff = nees_interval_correlated(series, 6)
+        assert n_eff < 0.5 * nees.shape[0] * tracks
+        inside_corr += lo <= m <= hi
+        lo0, hi0 = nees_interval(nees.shape[0] * tracks, 6)
+        inside_naive += lo0 <= m <= hi0
+    assert inside_corr >= binom.ppf(0.001, runs, 0.95)
+    assert inside_naive <= 0.6 * runs
+
+
+def test_evaluate_reports_the_correlated_nees_interval_from_each_tracks_own_series():
+    from droneshield.tracking.smoothing.consistency import nees_interval_correlated
+
+    n_steps, n_tracks = 300, 2
+    _, errs, covs = _matched_model_kf_nees(np.random.default_rng(5), n_tracks, n_steps + 20)
+    t = np.arange(n_steps) * 0.1
+    truth, tracks = [], []
+    for j in range(n_tracks):
+        x0 = np.array([0.0, 1000.0 * j, 50.0])
+        truth += _truth_line(f"d{j}", t, x0, [0, 0, 0])
+        for k, s in enumerate(t):
+            e = errs[k, j]
+            tracks.append(TrackState(t=float(s), track=j + 1, status="confirmed", position=tuple(x0 + e[:3]),
+                                     velocity=tuple(e[3:]), covariance=tuple(map(tuple, np.diag(covs[k, j])))))
+    sc = evaluate_tracks(truth, tracks, cutoff_m=C)
+    s = sc.summary()
+    series = [sc.nees6[sc.nees6_track == i] for i in np.unique(sc.nees6_track)]
+    assert [len(x) for x in series] == [n_steps] * n_tracks
+    lo, hi, n_eff = nees_interval_correlated(series, 6)
+    assert s["nees_interval_95_correlated"] == pytest.approx([lo, hi])
+    assert s["nees_effective_samples"] == pytest.approx(n_eff)
+    assert s["nees_effective_samples"] < s["nees_samples"]
+    lo0, hi0 = s["nees_interval_95"]
+    assert lo < lo0 and hi > hi0  # wider than the independent-samples interval
+    assert s["nees_pos_interval_95_correlated"][0] < s["nees_pos_interval_95"][0]
+
+
 def test_id_switches_per_track_minute_uses_matched_time():
     t = np.arange(0.0, 120.0, 1.0)
     truth = _truth_line("a", t, [0, 0, 0], [1, 0, 0])

@@ -44,8 +44,19 @@ track snapshot, with ``e`` the snapshot state minus truth at the snapshot
 time; also the 3-D position NEES. For ``N`` independent samples of dimension
 ``d`` the mean NEES lies in ``[chi2_{0.025}(N d), chi2_{0.975}(N d)] / N``
 with 95% probability (Bar-Shalom, Li, Kirubarajan, *Estimation with
-Applications to Tracking and Navigation*, 5.4.2). Snapshots of one track are
-correlated in time, so the interval is optimistic; it is the standard test.
+Applications to Tracking and Navigation*, 5.4.2): ``nees_interval_95``.
+That interval assumes independent samples (Monte Carlo runs at one time).
+Snapshots of one track are correlated in time (each shares most of its
+detections with the one before), so over a time average it is far too
+narrow: a matched-model Kalman filter's time-averaged 6-D NEES falls inside
+it in only about 40% of runs (``tests/test_tracking_metrics.py``).
+``nees_interval_95_correlated`` replaces ``N`` by the effective sample size
+``sum_t n_t / tau_t`` (``tau_t`` the integrated autocorrelation time of
+track ``t``'s NEES series, Geyer's initial positive sequence; only the
+*shape* of the correlation is taken from the data, the level is the
+chi-square one), the same interval the smoothing benchmark uses
+(:mod:`droneshield.tracking.smoothing.consistency`); its coverage of a
+matched-model filter is about 95%.
 """
 from __future__ import annotations
 
@@ -304,6 +315,21 @@ class TrackingScores:
     # (t_s, truth id, track id, distance_m, truth ENU position) of every CLEAR-MOT match; filled when
     # evaluate_tracks(record_matches=True)
     matches: list[tuple] = field(default_factory=list)
+    # track index of each nees6 / nees3 sample (samples of one track are in time order)
+    nees6_track: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    nees3_track: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+
+    def nees_interval_correlated(self, dim: int = 6, probability: float = 0.95) -> tuple[float, float, float]:
+        """Interval of the mean NEES with the effective sample size of the tracks' time-correlated
+        samples (see the module docstring): ``(lo, hi, n_eff)``; NaNs when the samples' track indices
+        were not recorded (scores not built by :func:`evaluate_tracks`)."""
+        from droneshield.tracking.smoothing.consistency import nees_interval_correlated
+
+        x, trk = (self.nees6, self.nees6_track) if dim == 6 else (self.nees3, self.nees3_track)
+        if trk.size != x.size or x.size == 0:
+            return (float("nan"), float("nan"), 0.0)
+        series = [x[trk == i] for i in np.unique(trk)]
+        return nees_interval_correlated(series, dim, probability)
 
     @property
     def mota(self) -> float:
@@ -331,6 +357,8 @@ class TrackingScores:
         """Scalar figures (JSON-ready; NaN becomes None)."""
         lo, hi = nees_interval(self.nees6.size, 6)
         lo3, hi3 = nees_interval(self.nees3.size, 3)
+        clo, chi, neff = self.nees_interval_correlated(6)
+        clo3, chi3, neff3 = self.nees_interval_correlated(3)
         dur = float(self.t_s[-1] - self.t_s[0]) if self.t_s.size else 0.0
         out = {
             "gospa_mean": _mean(self.gospa_t),
@@ -349,9 +377,13 @@ class TrackingScores:
             "nees_mean": _mean(self.nees6),
             "nees_dim": 6,
             "nees_interval_95": [lo, hi],
+            "nees_interval_95_correlated": [clo, chi],
             "nees_pos_mean": _mean(self.nees3),
             "nees_pos_interval_95": [lo3, hi3],
+            "nees_pos_interval_95_correlated": [clo3, chi3],
             "nees_samples": int(self.nees6.size),
+            "nees_effective_samples": float(neff),
+            "nees_pos_effective_samples": float(neff3),
             "false_tracks_per_step": _mean(self.false_tracks_t),
             "missed_per_step": _mean(self.n_truth_t - self.n_matched_t),
             "n_truth": int(self.n_truth_objects),
@@ -417,6 +449,8 @@ def evaluate_tracks(
     nees_seen = set()
     nees6: list[float] = []
     nees3: list[float] = []
+    nees6_trk: list[int] = []
+    nees3_trk: list[int] = []
     first_match: dict[Any, float] = {}
     matches_out: list[tuple] = []
     truth_first: dict[Any, float] = {}
@@ -498,8 +532,10 @@ def evaluate_tracks(
                 v6, v3 = _nees(e, P)
                 if v6 is not None:
                     nees6.append(v6)
+                    nees6_trk.append(i)
                 if v3 is not None:
                     nees3.append(v3)
+                    nees3_trk.append(i)
         prev_match = new_prev
         nm[k] = len(matches)
         fp[k] = m - len(matches)
@@ -531,6 +567,8 @@ def evaluate_tracks(
         truth_first_t=truth_first,
         vel_sq_err_sum=vel_sq,
         matches=matches_out,
+        nees6_track=np.asarray(nees6_trk, int),
+        nees3_track=np.asarray(nees3_trk, int),
     )
 
 
