@@ -182,7 +182,10 @@ class TrackerConfig:
     as false alarms per scan per unit measurement volume (rad, m, px);
     ``spatial_gate`` enable the coarse k-d tree gate; ``gate_coverage`` gate out
     a sensor's detections for tracks beyond its ``max_range_m`` by more than the
-    gate's sigmas of their range uncertainty; ``timing_window`` number of
+    gate's sigmas of their range uncertainty; ``coverage_pd`` weigh each track's
+    detection probability in association by the probability that it lies within
+    the sensor's ``max_range_m``, ``Phi((max_range - r) / sigma_r)``;
+    ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
@@ -210,6 +213,7 @@ class TrackerConfig:
     clutter_density_floor: float = 1e-3
     spatial_gate: bool = True
     gate_coverage: bool = True
+    coverage_pd: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0

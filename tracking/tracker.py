@@ -46,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.special import log_ndtr
 from droneshield.core.types import Detection, Site, TrackState
 
 from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
@@ -622,6 +623,14 @@ class Tracker:
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
+            if cfg.coverage_pd and sensor.type != "adsb":
+                # P_D of a track = the sensor's P_D x the probability that the target lies
+                # within the sensor's range, Phi((max_range - r) / sigma_r) with sigma_r the
+                # track's range sigma along the line of sight: a vague track near or beyond the
+                # coverage edge is an unlikely source of the sensor's reports.
+                excess, sig_r = range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array,
+                                                    sensor.max_range_m)
+                log_pd = log_pd + log_ndtr(-excess / np.maximum(sig_r, 1e-6))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
             sel = normal[pt]
