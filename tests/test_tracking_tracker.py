@@ -597,8 +597,8 @@ def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
     # An acoustic array reaching 1000 m reports, every 0.2 s, the far drone's azimuth with
     # an elevation putting it 400 m up (what a false alarm on that bearing does): the drone
     # is 1.9 km away, ~900 m beyond the array's reach, many sigmas of the track's range
-    # uncertainty, so none of those reports may update its track (gate_coverage); without
-    # the coverage gate they lift it.
+    # uncertainty, so none of those reports may update its track (gate_coverage, and
+    # coverage_pd's P_D * Phi(-excess / sigma_r) as well); without either they lift it.
     for gate_coverage, expect_used in ((True, False), (False, True)):
         site = _three_rf_site(with_acoustic=True)
         dets = [d for d in simulate(site, _FAR_TARGET, 20.0, period_s=0.5, seed=1, offsets=[0.0, 0.17, 0.33, 0.0])
@@ -610,9 +610,12 @@ def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
             el = np.degrees(np.arctan2(400.0, np.hypot(rel[0], rel[1])))
             dets.append(Detection(t=float(t), sensor="ac1", id=f"ac-{k}", az_deg=float(az), el_deg=float(el)))
         dets.sort(key=lambda d: (d.t, d.sensor))
-        tracker = Tracker(site, gate_coverage=gate_coverage)
+        tracker = Tracker(site, gate_coverage=gate_coverage, coverage_pd=gate_coverage)
         snaps = [s for b in by_time(dets) for s in tracker.process(b)]
         assert any("ac1" in s.sensors for s in snaps) == expect_used
+    # the soft coverage term alone keeps them out too
+    tracker = Tracker(site, gate_coverage=False, coverage_pd=True)
+    assert not any("ac1" in s.sensors for b in by_time(dets) for s in tracker.process(b))
 
 
 def test_range_hypotheses_that_converge_on_one_point_resolve_their_group_when_merging_is_on():
