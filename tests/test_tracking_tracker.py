@@ -6,7 +6,7 @@ import numpy as np
 from _tracking_helpers import by_time, passive_site, radar, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
-from droneshield.tracking.scoring import wald_thresholds
+from droneshield.tracking.scoring import DELETED, wald_thresholds
 from scipy.stats import chi2
 
 
@@ -620,20 +620,72 @@ def test_range_hypotheses_that_converge_on_one_point_resolve_their_group_when_me
     # range-parameterised group before the drone is triangulated; the group then holds
     # every sensor's bearings. Its two farthest hypotheses are pulled by rf1/rf2 onto
     # the same point, where each new bearing has the same likelihood under both, so
-    # their score gap freezes below rp_prune_llr and, with rp_merge_probability 0
-    # (default), the group never resolves into a track. Merging converged members
-    # (both seen by two sensors, positions within the 99 % quantile of the summed
-    # covariances) lets the survivor leave the group and be confirmed.
+    # their score gap freezes below rp_prune_llr and, with neither merge rule
+    # (rp_merge_overlap 0, rp_merge_probability 0), the group never resolves into a
+    # track. Merging members whose posteriors overlap (the default, Bhattacharyya
+    # coefficient >= 0.9), or dropping converged ones (rp_merge_probability), lets the
+    # survivor leave the group and be confirmed.
     from _tracking_helpers import rf
 
     site = Site(sensors=(rf("rf1", (0, 0, 3), sigma=1.5, pd=0.9), rf("rf2", (600, 0, 3), sigma=1.5, pd=0.9),
                          rf("rf3", (300, 520, 3), sigma=1.5, pd=0.9)))
     dets = simulate(site, _FAR_TARGET, 20.0, period_s=0.5, seed=0)
-    for merge, expect in ((0.0, False), (0.99, True)):
-        tracker = Tracker(site, init={"rp_merge_probability": merge})
+    cases = (({"rp_merge_overlap": 0.0}, False), ({}, True),
+             ({"rp_merge_overlap": 0.0, "rp_merge_probability": 0.99}, True))
+    for init, expect in cases:
+        tracker = Tracker(site, init=init)
         snaps = [s for b in by_time(dets) for s in tracker.process(b)]
         assert tracker.initiator.stats["rp_groups"] >= 1
-        assert any(s.status == "confirmed" for s in snaps) == expect, merge
+        assert any(s.status == "confirmed" for s in snaps) == expect, init
+        assert (tracker.stats["rp_merged"] >= 1) == ("rp_merge_overlap" not in init), init
+
+
+def _group_of_two(x_a, x_b, P, llr_a, llr_b, ordinary=None):
+    """A tracker holding one range-parameterised group of two members (and optionally an
+    ordinary track at ``ordinary``), both members updated at t = 1 s and seen by two sensors."""
+    from _tracking_helpers import rf
+    from droneshield.tracking.initiation import NewTrack
+
+    site = Site(sensors=(rf("a", (0, 0, 0)), rf("b", (1000, 0, 0))))
+    tracker = Tracker(site)
+    det = Detection(t=1.0, sensor="a", id=0, az_deg=45.0)
+    born = [NewTrack(1.0, np.asarray(x, float), P.copy(), (det,), group=0) for x in (x_a, x_b)]
+    if ordinary is not None:
+        born.append(NewTrack(1.0, np.asarray(ordinary, float), P.copy(), (det,)))
+    tracker._add_tracks(born)
+    c = tracker._cols
+    c["smask"][:] = np.uint64(0b11)
+    c["llr"][:2] = (llr_a, llr_b)
+    tracker._scan_t = 1.0
+    return tracker
+
+
+def test_overlapping_range_hypotheses_merge_by_moment_matching():
+    # Two members with one covariance P and means d apart: the Bhattacharyya
+    # coefficient is exp(-d^T P^-1 d / 8), so at 0.5 sigma (BC 0.97 >= 0.9) they merge
+    # into N(w_a x_a + w_b x_b, P + w_a w_b d d^T), weights from the scores
+    # (w ~ exp(llr)), with the score of their union ln((e^a + e^b) / 2); at 2 sigma
+    # (BC 0.61) they are two hypotheses and both stay.
+    P = np.diag([40.0**2, 40.0**2, 30.0**2, 5.0**2, 5.0**2, 2.0**2])
+    x_a = np.array([500.0, 500.0, 60.0, 3.0, 0.0, 0.0])
+    u = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    for k_sigma, merged in ((0.5, True), (2.0, False)):
+        x_b = x_a + np.r_[k_sigma * 40.0 * u, 0.0, 0.0, 0.0]
+        tracker = _group_of_two(x_a, x_b, P, 12.0, 11.0)
+        tracker._prune_groups()
+        c = tracker._cols
+        alive = np.flatnonzero(c["status"] != DELETED)
+        assert tracker.stats["rp_merged"] == int(merged)
+        if not merged:
+            assert len(alive) == 2 and np.all(c["group"] >= 0)
+            continue
+        assert len(alive) == 1 and c["group"][alive[0]] == -1  # the last member leaves the group
+        w_a = 1.0 / (1.0 + np.exp(-1.0))
+        x6, P6 = tracker._est.mean_cov({k: c[k][alive] for k in tracker._est.columns()})
+        d = x_a - x_b
+        np.testing.assert_allclose(x6[0], w_a * x_a + (1 - w_a) * x_b, atol=1e-9)
+        np.testing.assert_allclose(P6[0], P + w_a * (1 - w_a) * np.outer(d, d), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(c["llr"][alive[0]], np.log((np.exp(12.0) + np.exp(11.0)) / 2.0))
 
 
 def _two_drones_in_one_gate(gated_birth):

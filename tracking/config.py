@@ -160,6 +160,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # ... or when a second sensor's bearings have brought it to the same point as the group's
     # best (position inside this chi-square(3) quantile of the summed covariances; 0: off).
     "rp_merge_probability": 0.0,
+    # ... or merged into it by moment matching (score-weighted) when the two 6-D posteriors
+    # overlap: Bhattacharyya coefficient at least this (1: identical; 0: off).
+    "rp_merge_overlap": 0.9,
     # Bearings taken only by range-parameterised hypotheses still join triangulation.
     "rp_share_bearings": False,
 }

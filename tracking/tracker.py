@@ -291,7 +291,7 @@ class Tracker:
         self.stats.update(
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
-             "merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
+             "merged": 0, "rp_merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
              "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
@@ -1238,7 +1238,11 @@ class Tracker:
         g = c["group"]
         if not np.any(g >= 0):
             return
-        grp = np.flatnonzero(g >= 0)
+        if float(self.config.init["rp_merge_overlap"]) > 0:
+            self._merge_group_members()
+        grp = np.flatnonzero((g >= 0) & (c["status"] != DELETED))
+        if not len(grp):
+            return
         labels, inv = np.unique(g[grp], return_inverse=True)
         best = np.full(len(labels), -np.inf)
         np.maximum.at(best, inv, c["llr"][grp])
@@ -1273,6 +1277,90 @@ class Tracker:
         c["group"][rel] = -1
         c["hist"][rel] = np.uint64(1)
         c["n_opp"][rel] = 1
+
+    def _merge_group_members(self):
+        r"""Merge the members of a range-parameterised group whose posteriors overlap (in place).
+
+        A group is one target's Gaussian-mixture posterior over range: component
+        :math:`i` has weight :math:`w_i \propto e^{\ell_i}` (its score; the members
+        start with equal prior weights) and state :math:`N(x_i, P_i)`. Once a second
+        sensor's bearings pull two members onto the same point, they are the same
+        component: every new bearing has the same likelihood under both, so their score
+        gap no longer grows and pruning by ``init.rp_prune_llr`` never decides. Overlap
+        is the Bhattacharyya coefficient of the two 6-D posteriors,
+
+        .. math::  BC = e^{-D_B},\quad D_B = \tfrac18 d^T \bar P^{-1} d
+                   + \tfrac12 \ln \frac{|\bar P|}{\sqrt{|P_i||P_j|}},\quad
+                   \bar P = \tfrac12 (P_i + P_j),
+
+        (1 for identical posteriors; ``BC / 2`` bounds the error of the best test
+        telling them apart). A member updated by this scan whose BC with the group's
+        best (highest score, also updated by it) is at least ``init.rp_merge_overlap``,
+        both seen by two sensors (range observed), is merged into it by moment matching
+        per IMM mode (component weights :math:`w_i \mu_{i,r}`), and the merged score is
+        that of the union of the two hypotheses, :math:`\ln((e^{\ell_i} + e^{\ell_j}) / 2)`.
+        A group left with one member is released as an ordinary track (see
+        ``_prune_groups``).
+        """
+        c = self._cols
+        t = self._scan_t
+        seen2 = np.bitwise_count(c["smask"]) >= 2
+        cand = np.flatnonzero((c["group"] >= 0) & (c["status"] != DELETED) & (c["t"] == t) & seen2)
+        if len(cand) < 2:
+            return
+        labels, inv = np.unique(c["group"][cand], return_inverse=True)
+        order = np.lexsort((-c["llr"][cand], inv))
+        head = np.r_[True, inv[order][1:] != inv[order][:-1]]
+        best_local = np.zeros(len(labels), np.int64)
+        best_local[inv[order][head]] = order[head]
+        b = best_local[inv]
+        other = np.flatnonzero(np.arange(len(cand)) != b)
+        if not len(other):
+            return
+        x6, P6 = self._est.mean_cov({k: c[k][cand] for k in self._est.columns()})
+        i, j = other, b[other]
+        d = x6[i] - x6[j]
+        Pm = 0.5 * (P6[i] + P6[j])
+        try:
+            m2 = np.einsum("ni,ni->n", d, np.linalg.solve(Pm, d[..., None])[..., 0])
+        except np.linalg.LinAlgError:
+            return
+        ld_m, ld_i, ld_j = (np.linalg.slogdet(A)[1] for A in (Pm, P6[i], P6[j]))
+        bc = np.exp(-(m2 / 8.0 + 0.5 * (ld_m - 0.5 * (ld_i + ld_j))))
+        ok = bc >= float(self.config.init["rp_merge_overlap"])
+        if not ok.any():
+            return
+        src, dst = cand[i[ok]], cand[j[ok]]
+        heads = np.unique(dst)
+        rows = np.concatenate([heads, src])
+        owner = np.searchsorted(heads, np.concatenate([heads, dst]))
+        llr = c["llr"][rows]
+        top = np.full(len(heads), -np.inf)
+        np.maximum.at(top, owner, llr)
+        w = np.exp(llr - top[owner])
+        tot = np.bincount(owner, weights=w, minlength=len(heads))
+        cnt = np.bincount(owner, minlength=len(heads))
+        if "mu" in c:
+            x, P, mu = c["x"][rows], c["P"][rows], c["mu"][rows]
+            n, M = mu.shape
+            a = (w[:, None] * mu).reshape(-1)
+            own = (owner[:, None] * M + np.arange(M)[None]).reshape(-1)
+            xm, Pmix = _gauss_mixture(x.reshape(n * M, -1), P.reshape((n * M,) + P.shape[2:]),
+                                      np.maximum(a, 1e-300), own, len(heads) * M)
+            mum = np.bincount(own, weights=a, minlength=len(heads) * M).reshape(len(heads), M)
+            c["x"][heads] = xm.reshape((len(heads), M) + x.shape[2:])
+            c["P"][heads] = Pmix.reshape((len(heads), M) + P.shape[2:])
+            c["mu"][heads] = mum / mum.sum(1, keepdims=True)
+        else:
+            c["x"][heads], c["P"][heads] = _gauss_mixture(c["x"][rows], c["P"][rows], w, owner, len(heads))
+        c["llr"][heads] = top + np.log(tot / cnt)
+        for k, fn in (("smask", np.bitwise_or), ("rmask", np.bitwise_or), ("t_hit", np.maximum),
+                      ("t_hgt", np.maximum), ("n_loc", np.maximum), ("var0", np.maximum)):
+            fn.at(c[k], dst, c[k][src])
+        np.minimum.at(c["smiss"], dst, c["smiss"][src])
+        c["llr_max"][heads] = np.maximum(c["llr_max"][heads], c["llr"][heads])
+        c["status"][src] = DELETED
+        self.stats["rp_merged"] += len(src)
 
     def _confirm_and_delete(self, t: float, emit: bool, scan: _Scan):
         c, rules = self._cols, self.rules
