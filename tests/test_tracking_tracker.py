@@ -688,6 +688,26 @@ def test_overlapping_range_hypotheses_merge_by_moment_matching():
         np.testing.assert_allclose(c["llr"][alive[0]], np.log((np.exp(12.0) + np.exp(11.0)) / 2.0))
 
 
+def test_a_released_range_hypothesis_inside_an_ordinary_tracks_gate_is_dropped():
+    # The group's last member would become a second track of a target an ordinary
+    # track already holds (position inside the gate_probability gate of the summed
+    # covariances: chi-square(3) 0.999 = 16.3): it is dropped, not released. A member
+    # 10 sigma of the summed covariance away is released as usual.
+    P = np.diag([20.0**2, 20.0**2, 20.0**2, 5.0**2, 5.0**2, 2.0**2])
+    x_a = np.array([500.0, 500.0, 60.0, 3.0, 0.0, 0.0])
+    x_far = x_a + np.r_[0.0, 2000.0, 0.0, 0.0, 0.0, 0.0]  # the other member, pruned by score
+    for offset_m, dropped in ((20.0, True), (10.0 * np.sqrt(2.0) * 20.0, False)):
+        ordinary = x_a + np.r_[offset_m, 0.0, 0.0, 0.0, 0.0, 0.0]
+        tracker = _group_of_two(x_a, x_far, P, 20.0, 0.0, ordinary=ordinary)
+        tracker._prune_groups()
+        c = tracker._cols
+        assert c["status"][1] == DELETED  # pruned by score (20 - 0 > rp_prune_llr)
+        assert (c["status"][0] == DELETED) == dropped
+        assert tracker.stats["rp_duplicates"] == int(dropped)
+        if not dropped:
+            assert c["group"][0] == -1
+
+
 def _two_drones_in_one_gate(gated_birth):
     # Drone A flies alone for 5 s and is confirmed; then drone B appears 8 m beside it
     # (2.7 sigma of the 3 m radar noise: inside A's 99.9 % gate), same velocity.

@@ -163,6 +163,9 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # ... or merged into it by moment matching (score-weighted) when the two 6-D posteriors
     # overlap: Bhattacharyya coefficient at least this (1: identical; 0: off).
     "rp_merge_overlap": 0.9,
+    # The last hypothesis of a group is dropped, not released, when an ordinary track's
+    # gate (gate_probability, 3-D positions) holds it: a second track of that target.
+    "rp_duplicate_gate": True,
     # Bearings taken only by range-parameterised hypotheses still join triangulation.
     "rp_share_bearings": False,
 }

@@ -291,7 +291,7 @@ class Tracker:
         self.stats.update(
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
-             "merged": 0, "rp_merged": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
+             "merged": 0, "rp_merged": 0, "rp_duplicates": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
              "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
@@ -1274,9 +1274,35 @@ class Tracker:
         # (range becomes observable); it then earns confirmation like any new track.
         release = alive & (counts[inv] == 1) & (seen_by >= 2)
         rel = grp[release]
+        if len(rel) and self.config.init["rp_duplicate_gate"]:
+            dup = self._duplicates_ordinary(rel)
+            c["status"][rel[dup]] = DELETED
+            self.stats["rp_duplicates"] += int(dup.sum())
+            rel = rel[~dup]
         c["group"][rel] = -1
         c["hist"][rel] = np.uint64(1)
         c["n_opp"][rel] = 1
+
+    def _duplicates_ordinary(self, rows: np.ndarray) -> np.ndarray:
+        """Bool per row: its position lies in an ordinary track's chi-square gate.
+
+        A range-parameterised group starts from bearings no track took; when its last
+        hypothesis would leave the group at a point an ordinary (non-group) track
+        already holds -- position difference inside the ``gate_probability`` quantile
+        of chi-square(3) under the summed covariances -- it is that track's target,
+        and releasing it would make a second track that splits the target's bearings
+        with the first (each miss of one is the other's hit, so neither is deleted).
+        """
+        c = self._cols
+        other = np.flatnonzero((c["group"] < 0) & (c["status"] != DELETED))
+        if not len(other):
+            return np.zeros(len(rows), bool)
+        x6, P6 = self._est.mean_cov({k: c[k][np.concatenate([rows, other])] for k in self._est.columns()})
+        n = len(rows)
+        d = x6[:n, None, :3] - x6[None, n:, :3]
+        S = P6[:n, None, :3, :3] + P6[None, n:, :3, :3]
+        m2 = np.einsum("rni,rni->rn", d, np.linalg.solve(S, d[..., None])[..., 0])
+        return np.any(m2 <= chi2_gate(3, float(self.config.gate_probability)), axis=1)
 
     def _merge_group_members(self):
         r"""Merge the members of a range-parameterised group whose posteriors overlap (in place).
