@@ -42,7 +42,9 @@ How a new track starts, by what sees it:
   with an along-ray sigma covering the gap to its neighbours. The tracker
   updates every member with the sensor's bearings, prunes members whose
   score falls ``rp_prune_llr`` below the group's best once other sensors
-  see the target, and releases the last member as an ordinary track.
+  see the target, merges members whose posteriors overlap (``rp_merge_overlap``:
+  they are one component of the group's mixture), and releases the last member
+  as an ordinary track.
 """
 from __future__ import annotations
 
