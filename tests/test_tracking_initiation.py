@@ -52,8 +52,8 @@ def test_range_parameterised_init_converges_when_second_sensor_sees_it():
     # under both, so their score gap stays near rp_prune_llr (8) and whether it crosses it
     # by the run's end is the noise draw's (it does at 25 s with a 15 deg/s, isotropic
     # manoeuvre mode set, and with neither set at 30 s: docs/tracker.md, "Measured
-    # performance"); with converged members merged (rp_merge_probability) one confirmed
-    # track at the truth remains.
+    # performance"); with converged members merged (by overlap, the default, or dropped
+    # by rp_merge_probability) one confirmed track at the truth remains.
     a, b = rf("a", (0, 0, 0), sigma=0.5, el=True, pd=1.0), rf("b", (1000, -200, 0), sigma=0.5, el=True, pd=1.0)
     site = Site(sensors=(a, b))
     target = [((600.0, 700.0, 80.0), (-3.0, 1.0, 0.0))]
@@ -64,8 +64,9 @@ def test_range_parameterised_init_converges_when_second_sensor_sees_it():
         e = np.asarray(s.position) - truth
         return e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
 
-    for merge in (0.0, 0.99):
-        tracker = Tracker(site, init={"rp_merge_probability": merge})
+    for init, merge in (({"rp_merge_overlap": 0.0}, False), ({}, True),
+                        ({"rp_merge_overlap": 0.0, "rp_merge_probability": 0.99}, True)):
+        tracker = Tracker(site, init=init)
         mid = None
         for batch in by_time(dets):
             tracker.process(batch)
