@@ -898,3 +898,68 @@ def test_a_young_column_whose_lead_is_missed_is_ambiguous_and_keeps_the_populati
             assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)
         if not applied:
             assert np.allclose(np.diagonal(Pn, axis1=1, axis2=2)[:, 3:], [20.0**2, 20.0**2, 5.0**2])
+
+
+def _climbing_radar_run(vz_mps, seed, duration_s=60.0, **config):
+    """A drone 670 m from a radar (0.3 deg elevation: 3.5 m of height per report, 2 Hz) flying
+    east at 5 m/s whose climb rate switches between +vz_mps and -vz_mps every 3 s. Returns the
+    tracker and, for confirmed snapshots after 20 s, the vertical-velocity NEES and sigma."""
+    from _tracking_helpers import observe
+
+    site = Site(sensors=(radar(pd=1.0),))
+    rng = np.random.default_rng(seed)
+    p, v, dets, truth = np.array([600.0, 300.0, 80.0]), np.array([5.0, 0.0, 0.0]), [], {}
+    for k in range(int(round(duration_s / 0.01))):  # 10 ms integration steps, a report every 0.5 s
+        t = round(0.01 * k, 3)
+        v[2] = vz_mps if (t // 3.0) % 2 == 0 else -vz_mps
+        if k % 50 == 0:
+            dets.append(Detection(t=t, sensor="r1", id=f"r1-{t:.3f}", **observe(site.sensors[0], p, v, t, rng)))
+            truth[t] = np.concatenate([p, v])
+        p = p + 0.01 * v
+    tracker = Tracker(site, **config)
+    nees, sig = [], []
+    for batch in by_time(dets):
+        for s in tracker.process(batch):
+            if s.status == "confirmed" and s.t > 20.0:
+                e = truth[round(s.t, 3)][5] - s.state[5]
+                nees.append(e * e / s.covariance_array[5, 5])
+                sig.append(np.sqrt(s.covariance_array[5, 5]))
+    return tracker, np.array(nees), np.array(sig)
+
+
+def test_a_drone_reversing_its_climb_rate_widens_its_own_vertical_covariance():
+    # +-4 m/s reversed every 3 s is far more vertical acceleration than the modes' up-axis
+    # densities allow (2 m^2/s^3 at most), so the vertical-velocity NEES of the fixed model
+    # is many times chi-square(1)'s mean of 1. The height corrections then come in runs of
+    # one sign (their fading sum, normalised, is well above its mean of 1), the track's
+    # vertical noise level rises, and its vertical covariance follows its climbs more
+    # closely: larger sigma, smaller NEES, on every seed.
+    for seed in range(3):
+        fixed, nees_fixed, sig_fixed = _climbing_radar_run(4.0, seed, vertical_noise={"adapt": False})
+        adapted, nees_adapted, sig_adapted = _climbing_radar_run(4.0, seed)
+        assert nees_fixed.mean() > chi2.ppf(0.95, 1)
+        assert nees_adapted.mean() < 0.9 * nees_fixed.mean()
+        assert sig_adapted.mean() > sig_fixed.mean()
+        assert np.all(np.exp(adapted._cols["log_qv"]) > 1.0)
+
+
+def test_a_level_flyer_keeps_the_motion_models_vertical_noise():
+    # A drone holding its altitude moves vertically less than the modes allow: its
+    # normalised height corrections average below 1, the estimated level goes below 1, and
+    # the applied factor is clipped at vertical_noise.min_scale (1): the track is the
+    # fixed model's (an altitude hold does not make it over-confident when it then climbs).
+    for seed in range(2):
+        fixed, nees_fixed, sig_fixed = _climbing_radar_run(0.0, seed, vertical_noise={"adapt": False})
+        adapted, nees_adapted, sig_adapted = _climbing_radar_run(0.0, seed)
+        assert np.all(adapted._cols["log_qv"] < 0.0)
+        assert np.allclose(sig_adapted, sig_fixed, rtol=1e-3)
+        assert np.allclose(nees_adapted, nees_fixed, rtol=1e-3, atol=1e-6)
+
+
+def test_vertical_noise_config_is_validated():
+    import pytest
+
+    with pytest.raises(ValueError, match="min_scale"):
+        TrackerConfig(vertical_noise={"min_scale": 2.0})
+    with pytest.raises(ValueError, match="unknown vertical_noise keys"):
+        TrackerConfig(vertical_noise={"level": 1.0})

@@ -36,6 +36,7 @@ __all__ = [
     "DEFAULT_CONFIRM",
     "DEFAULT_DELETE",
     "DEFAULT_INIT",
+    "DEFAULT_VERTICAL_NOISE",
     "REGISTRY",
     "TrackerConfig",
     "load_tracker_config",
@@ -165,6 +166,34 @@ DEFAULT_INIT: Mapping[str, Any] = {
 }
 
 
+DEFAULT_VERTICAL_NOISE: Mapping[str, Any] = {
+    # Per-track level of the vertical process noise (see Tracker._adapt_vertical_noise):
+    # every motion mode's up-axis density is multiplied by a track's factor s, estimated
+    # from its height corrections by covariance matching (a fading sum of corrections,
+    # normalised by its variance, has mean 1 in a consistent filter). A drone that reverses
+    # its climb rate every few seconds gets a larger s, so its vertical covariance follows
+    # its climbs. False: s = 1 for every track (the motion model's densities as given).
+    "adapt": True,
+    # Step of log s per unit of (normalised statistic - 1), weighted by the fraction of
+    # the prior height variance the update removed (a weak update moves s little).
+    "gain": 0.1,
+    # Memory (s) of the fading sum of height corrections: a velocity error shows as a run
+    # of same-signed corrections long before any single one stands out of the measurement
+    # noise (climb-rate changes of these drones come every few seconds).
+    "memory_s": 2.0,
+    # The factor applied is the estimate clipped to [min_scale, max_scale]; the estimate
+    # itself is kept in [1/max_scale, max_scale], so that with min_scale 1 (inflation
+    # only) a consistent track's estimate is not pushed up by the clip (a random walk
+    # reflected at 1 drifts upwards). Below 1, a track that held its altitude for a while
+    # is over-confident when it then climbs or dives (passive-only seed 1, the attack
+    # drone's dive: vertical-velocity NEES 2.5 -> 5.2 with min_scale 0.1).
+    "min_scale": 1.0,
+    "max_scale": 10.0,
+    # The normalised statistic is clipped here before it moves s (a clutter report that
+    # gated should not throw the level off by itself): chi-square(1) at 0.997.
+    "max_normalised_correction": 9.0,
+}
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """Every tunable of :class:`droneshield.tracking.Tracker`, with defaults.
@@ -201,6 +230,7 @@ class TrackerConfig:
     confirm: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_CONFIRM))
     delete: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_DELETE))
     init: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_INIT))
+    vertical_noise: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_VERTICAL_NOISE))
     lag_s: float = 2.0
     gate_probability: float = 0.999
     max_future_s: float = 30.0
@@ -217,7 +247,8 @@ class TrackerConfig:
     report_coasting: Any = "range"
 
     def __post_init__(self):
-        for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT)):
+        for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT),
+                               ("vertical_noise", DEFAULT_VERTICAL_NOISE)):
             given = dict(getattr(self, name) or {})
             unknown = sorted(set(given) - set(defaults))
             if unknown:
@@ -247,6 +278,11 @@ class TrackerConfig:
             problems.append(f"init.gated_birth must be \"never\" or \"resolved\", got {self.init['gated_birth']!r}")
         if int(self.init["group_min_tracks"]) < 1:
             problems.append(f"init.group_min_tracks must be >= 1, got {self.init['group_min_tracks']!r}")
+        vn = self.vertical_noise
+        if not 0.0 < float(vn["min_scale"]) <= 1.0 <= float(vn["max_scale"]):
+            problems.append(f"vertical_noise needs 0 < min_scale <= 1 <= max_scale, got {vn['min_scale']!r}, {vn['max_scale']!r}")
+        if float(vn["gain"]) < 0.0 or float(vn["max_normalised_correction"]) <= 1.0:
+            problems.append("vertical_noise.gain must be >= 0 and max_normalised_correction > 1")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

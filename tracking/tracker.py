@@ -136,12 +136,35 @@ class _Estimator:
     def _imm_state(self, cols):
         return self.imm.state_type(cols["x"], cols["P"], cols["mu"])
 
-    def predict(self, cols, dt):
+    def predict(self, cols, dt, vertical_scale=None):
+        """Predicted columns over ``dt`` (n,) s; ``vertical_scale`` (n,): each track's factor
+        on every mode's up-axis process noise (None: 1, the models as given)."""
         if self.imm is None:
             x, P = self.filter.predict(self.motion, cols["x"], cols["P"], dt)
+            if vertical_scale is not None:
+                P = self._scale_vertical_noise(P, self.motion, dt, vertical_scale)
             return {"x": x, "P": P}
         st = self.imm.predict(self._imm_state(cols), dt)
-        return {"x": st.x, "P": st.P, "mu": st.mu}
+        P = st.P
+        if vertical_scale is not None:
+            P = P.copy()
+            for j, model in enumerate(self.imm.modes.models):
+                P[:, j] = self._scale_vertical_noise(P[:, j], model, dt, vertical_scale)
+        return {"x": st.x, "P": P, "mu": st.mu}
+
+    def _scale_vertical_noise(self, P, model, dt, scale):
+        """``F P F^T + Q`` -> ``F P F^T + Q + (s - 1) Q_up``: the model's up-axis block of ``Q``
+        (height, vertical velocity, vertical acceleration) scaled by ``s`` per track. Every
+        model here has an up axis independent of the horizontal ones, so the result is the
+        prediction under that axis' density times ``s`` (positive semi-definite for s > 0)."""
+        dt = np.broadcast_to(np.asarray(dt, float), (len(P),))
+        if not np.any(scale != 1.0):
+            return P
+        up = np.arange(2, self.d, 3)
+        Q = np.asarray(model.process_noise(dt))[:, up[:, None], up[None, :]]
+        P = P.copy()
+        P[:, up[:, None], up[None, :]] += (scale - 1.0)[:, None, None] * Q
+        return P
 
     def mean_cov(self, cols):
         """Combined 6-D mean (n, 6) and covariance (n, 6, 6)."""
@@ -316,7 +339,7 @@ class Tracker:
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
             p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
-            t_hgt=np.zeros(0),
+            t_hgt=np.zeros(0), log_qv=np.zeros(0), dz_sum=np.zeros(0), dz_var=np.zeros(0),
         )
         return cols
 
@@ -359,7 +382,8 @@ class Tracker:
             return []
         cols = _take(c, sel)
         if t_s is not None:
-            pred = self._est.predict({k: cols[k] for k in self._est.columns()}, np.maximum(t_s - cols["t"], 0.0))
+            pred = self._est.predict({k: cols[k] for k in self._est.columns()}, np.maximum(t_s - cols["t"], 0.0),
+                                     self._vertical_scale(cols))
             self._revert_unobserved_height(pred, np.maximum(t_s - cols["t"], 0.0), cols["smask"])
             cols.update(pred)
             cols["t"] = np.full(len(sel), float(t_s))
@@ -616,7 +640,7 @@ class Tracker:
         if N:
             self._cohort_velocity(t, sensor, dets)
             est_cols = self._est.columns()
-            pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0))
+            pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0), self._vertical_scale(c))
             self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"], t - c["t_hgt"])
             x6, P6 = self._est.mean_cov(pred)
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
@@ -659,6 +683,7 @@ class Tracker:
             if len(at):
                 rows = {k: v[at] for k, v in pred.items()}
                 new_cols, ll_rows = self._est.update(rows, meas_all.take(ad), z_all[ad], one_step=c["group"][at] >= 0)
+                self._adapt_vertical_noise(rows, new_cols, at, aw)
                 gain = np.log(pd) + ll_rows - log_clutter[ad]
                 if np.all(aw == 1.0):
                     for k in est_cols:
@@ -979,6 +1004,71 @@ class Tracker:
                 P = P - K @ P[..., 3:6, :]
                 c["x"][row], c["P"][row] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
                 self.stats["cohort_velocity"] += 1
+
+    def _vertical_scale(self, c):
+        """Each track's factor (n,) on the up-axis process noise, or None when not adapted."""
+        vn = self.config.vertical_noise
+        if not vn["adapt"]:
+            return None
+        return np.clip(np.exp(c["log_qv"]), float(vn["min_scale"]), float(vn["max_scale"]))
+
+    def _adapt_vertical_noise(self, prior, post, at, aw):
+        r"""Covariance matching of each updated track's vertical process-noise level (in place).
+
+        A consistent filter's height correction :math:`\delta_k = u^+_k - u^-_k` is
+        zero-mean with variance :math:`V_k = P^-_{uu} - P^+_{uu}` (:math:`K S K^T` of the
+        height row), and successive corrections are independent (its innovations are
+        white). A velocity error does not show in one correction (a 3 m/s error moves the
+        height 0.3 m between 0.1 s reports against metres of elevation noise), but in a run
+        of same-signed ones, so the statistic is the fading-memory sum (memory ``T`` =
+        ``vertical_noise.memory_s``, :math:`a = e^{-\Delta t/T}`, weights :math:`w_k`):
+
+        .. math::
+
+            m_k = a\, m_{k-1} + w_k \delta_k,\qquad v_k = a^2 v_{k-1} + w_k^2 V_k,\qquad
+            \epsilon_k = m_k^2 / v_k
+
+        with mean 1 when the filter is consistent, above 1 for a drone whose climb rate
+        changes faster than the up-axis densities allow. The log of the track's factor
+        ``s`` on every mode's up-axis density takes a Robbins-Monro step towards
+        :math:`E[\epsilon] = 1`:
+
+        .. math::
+
+            \log s \leftarrow \operatorname{clip}\left(\log s + g\, w_k
+            (\min(\epsilon_k, \epsilon_{max}) - 1),\ -\log s_{max}, \log s_{max}\right)
+
+        with :math:`w_k = \beta_k (1 - P^+_{uu} / P^-_{uu})`, the association weight
+        :math:`\beta_k` times the fraction of the height variance the update removed (an
+        azimuth-only report, which says little of the height, moves ``s`` little). The
+        factor applied at prediction is ``s`` clipped to ``[min_scale, max_scale]``
+        (:meth:`_vertical_scale`).
+        Range-parameterised group members, and tracks updated by several weighted
+        hypotheses of one scan (a soft associator's), are left alone.
+        """
+        vn = self.config.vertical_noise
+        if not vn["adapt"] or not len(at):
+            return
+        c = self._cols
+        x0, P0 = self._est.mean_cov(prior)
+        x1, P1 = self._est.mean_cov(post)
+        v0, v1 = P0[:, 2, 2], P1[:, 2, 2]
+        dv = v0 - v1
+        ok = (dv > 1e-3 * v0) & (c["group"][at] < 0) & (np.bincount(at, minlength=len(c["id"]))[at] == 1)
+        if not np.any(ok):
+            return
+        # Fading-memory sum of the corrections and its variance (the corrections of a
+        # consistent filter are independent: its innovations are white).
+        a = np.exp(-np.maximum(self._scan_t - c["t"][at], 0.0) / float(vn["memory_s"]))
+        w = np.where(ok, dv / v0, 0.0) * aw
+        c["dz_sum"][at] = a * c["dz_sum"][at] + w * (x1[:, 2] - x0[:, 2])
+        c["dz_var"][at] = a * a * c["dz_var"][at] + w * w * np.where(ok, dv, 0.0)
+        eps = np.where(ok, c["dz_sum"][at] ** 2 / np.maximum(c["dz_var"][at], 1e-12), 1.0)
+        eps = np.minimum(eps, float(vn["max_normalised_correction"]))
+        step = float(vn["gain"]) * w * (eps - 1.0)
+        hi = np.log(float(vn["max_scale"]))
+        lo = -hi
+        c["log_qv"][at] = np.clip(c["log_qv"][at] + step, lo, hi)
 
     def _revert_unobserved_height(self, pred, dt_s: np.ndarray, smask: np.ndarray, since_height_s=None):
         """Height of tracks that only azimuth-only sensors have seen: an Ornstein–Uhlenbeck
@@ -1500,6 +1590,7 @@ class Tracker:
             p0=np.array([b.x[:3] for b in born], float).reshape(k, 3),
             R0=np.array([b.P[:3, :3] for b in born], float).reshape(k, 3, 3),
             t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
+            log_qv=np.zeros(k), dz_sum=np.zeros(k), dz_var=np.zeros(k),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
