@@ -139,32 +139,28 @@ class _Estimator:
     def predict(self, cols, dt, vertical_scale=None):
         """Predicted columns over ``dt`` (n,) s; ``vertical_scale`` (n,): each track's factor
         on every mode's up-axis process noise (None: 1, the models as given)."""
+        scaled = vertical_scale is not None and np.any(vertical_scale != 1.0)
         if self.imm is None:
             x, P = self.filter.predict(self.motion, cols["x"], cols["P"], dt)
-            if vertical_scale is not None:
-                P = self._scale_vertical_noise(P, self.motion, dt, vertical_scale)
+            if scaled:
+                self._scale_vertical_noise(P, self.motion, dt, vertical_scale)
             return {"x": x, "P": P}
         st = self.imm.predict(self._imm_state(cols), dt)
-        P = st.P
-        if vertical_scale is not None:
-            P = P.copy()
+        if scaled:
             for j, model in enumerate(self.imm.modes.models):
-                P[:, j] = self._scale_vertical_noise(P[:, j], model, dt, vertical_scale)
-        return {"x": st.x, "P": P, "mu": st.mu}
+                self._scale_vertical_noise(st.P[:, j], model, dt, vertical_scale)
+        return {"x": st.x, "P": st.P, "mu": st.mu}
 
-    def _scale_vertical_noise(self, P, model, dt, scale):
-        """``F P F^T + Q`` -> ``F P F^T + Q + (s - 1) Q_up``: the model's up-axis block of ``Q``
-        (height, vertical velocity, vertical acceleration) scaled by ``s`` per track. Every
+    @staticmethod
+    def _scale_vertical_noise(P, model, dt, scale):
+        """In place on the freshly predicted ``P`` (n, d, d): ``F P F^T + Q`` ->
+        ``F P F^T + Q + (s - 1) Q_up``, with ``Q_up`` the model's up-axis block of ``Q``
+        (height, vertical velocity, vertical acceleration: components 2, 5, 8). Every
         model here has an up axis independent of the horizontal ones, so the result is the
         prediction under that axis' density times ``s`` (positive semi-definite for s > 0)."""
         dt = np.broadcast_to(np.asarray(dt, float), (len(P),))
-        if not np.any(scale != 1.0):
-            return P
-        up = np.arange(2, self.d, 3)
-        Q = np.asarray(model.process_noise(dt))[:, up[:, None], up[None, :]]
-        P = P.copy()
-        P[:, up[:, None], up[None, :]] += (scale - 1.0)[:, None, None] * Q
-        return P
+        Q = np.asarray(model.process_noise(dt))
+        P[:, 2::3, 2::3] += (scale - 1.0)[:, None, None] * Q[:, 2::3, 2::3]
 
     def mean_cov(self, cols):
         """Combined 6-D mean (n, 6) and covariance (n, 6, 6)."""
