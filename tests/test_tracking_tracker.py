@@ -1011,7 +1011,7 @@ def test_a_drone_reversing_its_climb_rate_widens_its_own_vertical_covariance():
     # closely: larger sigma, smaller NEES, on every seed.
     for seed in range(3):
         fixed, nees_fixed, sig_fixed = _climbing_radar_run(4.0, seed, vertical_noise={"adapt": False})
-        adapted, nees_adapted, sig_adapted = _climbing_radar_run(4.0, seed)
+        adapted, nees_adapted, sig_adapted = _climbing_radar_run(4.0, seed, vertical_noise={"adapt": True})
         assert nees_fixed.mean() > chi2.ppf(0.95, 1)
         assert nees_adapted.mean() < 0.9 * nees_fixed.mean()
         assert sig_adapted.mean() > sig_fixed.mean()
@@ -1025,7 +1025,7 @@ def test_a_level_flyer_keeps_the_motion_models_vertical_noise():
     # fixed model's (an altitude hold does not make it over-confident when it then climbs).
     for seed in range(2):
         fixed, nees_fixed, sig_fixed = _climbing_radar_run(0.0, seed, vertical_noise={"adapt": False})
-        adapted, nees_adapted, sig_adapted = _climbing_radar_run(0.0, seed)
+        adapted, nees_adapted, sig_adapted = _climbing_radar_run(0.0, seed, vertical_noise={"adapt": True})
         assert np.all(adapted._cols["log_qv"] < 0.0)
         assert np.allclose(sig_adapted, sig_fixed, rtol=1e-3)
         assert np.allclose(nees_adapted, nees_fixed, rtol=1e-3, atol=1e-6)

@@ -178,8 +178,12 @@ DEFAULT_VERTICAL_NOISE: Mapping[str, Any] = {
     # from its height corrections by covariance matching (a fading sum of corrections,
     # normalised by its variance, has mean 1 in a consistent filter). A drone that reverses
     # its climb rate every few seconds gets a larger s, so its vertical covariance follows
-    # its climbs. False: s = 1 for every track (the motion model's densities as given).
-    "adapt": True,
+    # its climbs. False (default): s = 1 for every track (the motion model's densities as
+    # given). Off by default: on passive seeds 1-20 it brings more mean NEES inside their
+    # interval (15 vs 13) but blows up on a few (seed 18 NEES 6.6 -> 11.8, RMSE 10.9 -> 13.5
+    # m; swarm-wedge-10 seed 1 14 -> 109) when the factor jumps after one bad height
+    # update, and it pushes the conservative seed 2 below its interval (docs/tracker.md).
+    "adapt": False,
     # Step of log s per unit of (normalised statistic - 1), weighted by the fraction of
     # the prior height variance the update removed (a weak update moves s little).
     "gain": 0.1,
