@@ -58,6 +58,8 @@ Q_SEGMENT_S = 4.0  # s: segment length of the per-segment process-noise scales (
 KERNEL = "huber"
 # the headline smoother: every section uses it (set from --q-segment-s in main; None = one fixed model)
 SMOOTHER = {"q_segment_s": Q_SEGMENT_S}
+# the passive-only scenario's seed (None: the scenario's own, 3); set from --seed in main
+SEED = {"seed": None}
 
 
 def _motion():
@@ -140,7 +142,7 @@ def _simulate(name, duration_s=None):
     sc = load_scenario(name)
     if duration_s is not None:
         sc = sc.with_duration(duration_s)
-    return simulate(sc)
+    return simulate(sc, seed=SEED["seed"])
 
 
 def _track(site, dets):
@@ -278,6 +280,11 @@ def section_passive(quick: bool):
                                for trk, m in match.items()},
         "smooth_s": t_seg_off,
     }
+    g_stats = dict(seg.gating or {})
+    g_rej = g_stats.pop("rejected", {})
+    # evaluation only: was each detection the gate removed from a track another object's (or clutter)?
+    gating = {**g_stats, "rejected_of_the_tracks_own_object": sum(
+        1 for trk, ids in g_rej.items() for d in ids if truth_of.get(d) == obj_of.get(trk))}
     reassociation = {**re_stats, "moved_detections_on_their_objects_track": right,
                      "moved_detections": len(changes),
                      "scans": sorted({(c["sensor"], round(c["t"], 3)) for c in changes})}
@@ -306,6 +313,7 @@ def section_passive(quick: bool):
         "ratio_smoothed_over_filter": rmse(eg) / rmse(ef),
         "ratio_smoothed_over_rts": rmse(eg) / rmse(er),
         "ratio_smoothed_over_pcrlb": rmse(eg) / pcrlb_fixed,
+        "seed": SEED["seed"],
         "nees_pos_smoothed": nees(eg, Pg, 3),
         "nees_pos_interval_95": [lo3, hi3],
         "nees6_smoothed": nees(eg, Pg, 6),
@@ -316,6 +324,7 @@ def section_passive(quick: bool):
         "nees_pos_per_track": per_track_g,
         "segment_smooth_s": t_seg,
         "reassociation": reassociation,
+        "gating": gating,
         "no_reassociation": no_reassociation,
         "fixed_q": {"rmse_smoothed_m": rmse(ex), "ratio_over_filter": rmse(ex) / rmse(ef),
                     "ratio_over_rts": rmse(ex) / rmse(er), "ratio_over_pcrlb": rmse(ex) / pcrlb_fixed,
@@ -417,10 +426,12 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
     used = {d for r in rows for d in r.detections}
     out_dets = []
     n_out = 0
+    replaced = set()
     for d in dets:
         if d.id in used and d.az_deg is not None and rng.random() < fraction:
             d = replace(d, az_deg=float(rng.uniform(0.0, 360.0)))
             n_out += 1
+            replaced.add(d.id)
         out_dets.append(d)
     res = {"section": "outliers", "smoother": _smoother_name(), "fraction": fraction, "outliers": n_out,
            "rmse_figures_over": "rows of the tracks the clean run smoothed (a track a run with outliers fails to "
@@ -435,6 +446,10 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
         res[f"all_rows_rmse_{name}_m"] = rmse(errors(rep.tracks, match)[0])
         res[f"not_smoothed_{name}"] = sorted(str(k) for k, r in rep.results.items() if not r.smoothed)
         res[f"issues_{name}"] = [str(i) for i in rep.issues][:5]
+        rej = {d for ids in (rep.gating or {}).get("rejected", {}).values() for d in ids}
+        res[f"gated_out_{name}"] = len(rej)
+        if name != "clean_huber":
+            res[f"gated_out_{name}_replaced_bearings"] = len(rej & replaced)
     res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]
     res["ratio_cauchy_outliers_over_clean"] = res["rmse_outliers_cauchy_m"] / res["rmse_clean_huber_m"]
     res["ratio_nonrobust_outliers_over_clean"] = res["rmse_outliers_none_m"] / res["rmse_clean_huber_m"]
@@ -581,7 +596,10 @@ def main(argv=None) -> int:
     ap.add_argument("--q-segment-s", type=float, default=Q_SEGMENT_S,
                     help="segment length (s) of the per-segment process-noise scales of the headline smoother, "
                          "used by every section (0: one fixed model)")
+    ap.add_argument("--seed", type=int, default=None,
+                    help="seed of the passive-only scenario (passive, bias, outliers; default: the scenario's, 3)")
     a = ap.parse_args(argv)
+    SEED["seed"] = a.seed
     wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
     results = {}
     ctx = None

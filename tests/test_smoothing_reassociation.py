@@ -76,8 +76,9 @@ def test_a_swap_made_by_construction_is_undone_and_nothing_else_moves():
     X = np.array([r.state for r in rep.tracks])
     Xt = np.array([r.state for r in true.tracks])
     assert np.max(np.abs(X - Xt)) < 1e-3
-    # without re-association the swap is fitted, and the tracks are worse for it
-    off = smooth_tracks(site, dets, sa + sb, q_segment_s=None, reassociate=False)
+    # without re-association (and without gating, which drops the swapped bearings it can) the swap is fitted,
+    # and the tracks are worse for it
+    off = smooth_tracks(site, dets, sa + sb, q_segment_s=None, reassociate=False, gate_probability=None)
     assert off.reassociation is None
     assert _assoc(off.tracks) == _assoc(sa + sb)
     assert np.max(np.abs(np.array([r.state for r in off.tracks])[:, :3] - Xt[:, :3])) > 1.0
@@ -106,7 +107,8 @@ def test_without_a_swap_nothing_changes(seed):
 def test_a_larger_margin_than_the_evidence_keeps_the_swap():
     site, dets, ra, rb = _two_targets()
     sa, sb, _pairs = _swap(ra, rb, dets)
-    rep = smooth_tracks(site, dets, sa + sb, q_segment_s=None, reassociation_margin=1e6)
+    # (gating off: it would drop the swapped bearings that fall outside their track's gate)
+    rep = smooth_tracks(site, dets, sa + sb, q_segment_s=None, reassociation_margin=1e6, gate_probability=None)
     assert rep.reassociation["reassigned_detections"] == 0
     assert rep.reassociation["runs"] >= 1  # proposed, never accepted
     assert _assoc(rep.tracks) == _assoc(sa + sb)
@@ -168,7 +170,7 @@ def test_smooth_command_writes_the_reassociated_ids_and_counts_them(tmp_path, ca
     out = formats.read_tracks(tmp_path / "sm.jsonl").records
     assert _assoc(out) == _assoc(ra + rb)  # tracks.jsonl consumers see the detections each state used
     assert sum("reassociated" in r.extra for r in out) == 2 * len(SWAP_T)
-    assert main(base + ["--out", str(tmp_path / "keep.jsonl"), "--no-reassociate"]) == 0
+    assert main(base + ["--out", str(tmp_path / "keep.jsonl"), "--no-reassociate", "--no-gate"]) == 0
     summary = json.loads(capsys.readouterr().err.strip().splitlines()[-1].split(": ", 1)[1])
     assert "reassociation" not in summary
     assert _assoc(formats.read_tracks(tmp_path / "keep.jsonl").records) == _assoc(sa + sb)

@@ -2,7 +2,7 @@
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
                        [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
-                       [--q-segment-s 4] [--no-reassociate] [--reassociation-margin 2.944]
+                       [--q-segment-s 4] [--no-reassociate] [--no-gate] [--reassociation-margin 2.944]
 
 The process noise is estimated per 4 s segment of each track by default
 (``--q-segment-s``; ``--q-segment-s 0`` or ``--adapt-q`` use one fixed CV model
@@ -20,7 +20,9 @@ one sensor's measurement space, detections swapped by the tracker) against
 the smoothed tracks and re-smooths the tracks that change; a changed row's
 ``detections`` lists the ids it now uses and its ``reassociated`` field the
 ``[filter id, smoothed id]`` pairs. ``--no-reassociate`` keeps the tracker's
-associations.
+associations. Then it drops every detection that falls outside the tracker's
+0.999 chi-square gate of its own track smoothed without it (the row's
+``gated_out`` field lists them); ``--no-gate`` keeps them all.
 
 stderr: each bad input line (file:line: field: message), each smoothing
 issue (track, detection, sensor: message), then one JSON summary line.
@@ -66,6 +68,9 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-reassociate", action="store_true",
                         help="keep the tracker's associations: no smoothing-time re-association of contested scans "
                              "(default: re-associate, see docs/smoothing.md; smoothing only)")
+    parser.add_argument("--no-gate", action="store_true",
+                        help="keep every associated detection: no smoothing-time gating (default: drop a detection "
+                             "outside the tracker's 0.999 gate of its own leave-one-out smoothed track; smoothing only)")
     parser.add_argument("--reassociation-margin", type=float, default=None,
                         help="log-evidence gain a re-associated run of scans needs (default ln 19 = 2.94)")
     parser.add_argument("--max-iterations", type=int, default=30, help="Levenberg-Marquardt iterations per track")
@@ -119,6 +124,7 @@ def motion_from_args(args):
 def smooth_rows(site, detections, tracks, args):
     """(rows, issues, summary dict) of the factor-graph smoother with the command's options."""
     from droneshield.tracking.smoothing import DEFAULT_Q_SEGMENT_S, smooth_tracks
+    from droneshield.tracking.smoothing.gating import DEFAULT_GATE_PROBABILITY
 
     seg = getattr(args, "q_segment_s", None)
     adapt = getattr(args, "adapt_q", False)
@@ -130,13 +136,17 @@ def smooth_rows(site, detections, tracks, args):
     rep = smooth_tracks(site, detections, tracks, motion=motion_from_args(args), kernel=args.robust,
                         max_iterations=args.max_iterations, time_limit_s=args.time_limit_s, q_scales=scales,
                         q_segment_s=seg, reassociate=not getattr(args, "no_reassociate", False),
-                        reassociation_margin=getattr(args, "reassociation_margin", None))
+                        reassociation_margin=getattr(args, "reassociation_margin", None),
+                        gate_probability=None if getattr(args, "no_gate", False) else DEFAULT_GATE_PROBABILITY)
     n_ok = sum(1 for r in rep.results.values() if r.smoothed)
     summary = {"tracks": len(rep.results), "smoothed": n_ok, "not_smoothed": len(rep.results) - n_ok,
                **({"q_scale": {str(k): r.q_scale for k, r in rep.results.items()}} if scales else {}),
                "q_segment_s": seg,
                "iterations": {str(k): r.solve.iterations for k, r in rep.results.items() if r.solve is not None},
                "issues": len(rep.issues)}
+    if rep.gating is not None:
+        summary["gating"] = {k: (round(v, 3) if isinstance(v, float) else v)
+                             for k, v in rep.gating.items() if k != "rejected"}
     if rep.reassociation is not None:
         summary["reassociation"] = {k: (round(v, 3) if isinstance(v, float) else v)
                                     for k, v in rep.reassociation.items() if k != "changes"}

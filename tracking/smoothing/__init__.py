@@ -10,7 +10,7 @@ degrees at the API, radians inside the factors.
 * :func:`locate_emitter` — static pilot emitter from RF bearings (:mod:`.emitter`).
 * :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
 * smoothing-time re-association of contested scans, on by default in :func:`smooth_tracks`
-  (:mod:`.reassociation`).
+  (:mod:`.reassociation`), after smoothing-time gating of each track's own detections (:mod:`.gating`).
 """
 from .batch import (
     DEFAULT_Q_SEGMENT_S,
@@ -34,10 +34,12 @@ from .calibration import (
 )
 from .emitter import EmitterEstimate, error_ellipse, locate_emitter
 from .engine import LeastSquaresProblem
+from .gating import DEFAULT_GATE_PROBABILITY
 from .fixed_lag import FixedLagSmoother
 from .rts import rts_smooth, rts_smooth_tracks
 
 __all__ = [
+    "DEFAULT_GATE_PROBABILITY",
     "DEFAULT_Q_SEGMENT_S",
     "DEFAULT_REASSOCIATE",
     "CalibrationResult",

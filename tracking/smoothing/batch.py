@@ -42,6 +42,7 @@ from ..measurements import measurement_for
 from ..motion import ConstantVelocity
 from .engine import KERNELS, LeastSquaresProblem, SolveResult
 from .factors import motion_rows
+from .gating import DEFAULT_GATE_PROBABILITY
 
 __all__ = [
     "DEFAULT_REASSOCIATE",
@@ -126,6 +127,9 @@ class SmoothingReport:
     results: dict[Any, SmoothedTrack]
     issues: list[SmoothingIssue] = field(default_factory=list)
     reassociation: dict | None = None
+    #: what smoothing-time gating did (:mod:`.gating`), or None when it was off: ``{"gate_probability",
+    #: "rejected_detections", "resmoothed_tracks", "rejected": {track: [ids]}, "seconds"}``
+    gating: dict | None = None
 
 
 @dataclass
@@ -706,6 +710,7 @@ def smooth_tracks(
     reassociate: bool = DEFAULT_REASSOCIATE,
     reassociation_margin: float | None = None,
     reassociation_passes: int = 4,
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
@@ -722,6 +727,11 @@ def smooth_tracks(
     changes (:mod:`.reassociation`). Changed rows list the detection ids they
     now use and ``extra["reassociated"]`` the ``[filter id, smoothed id]``
     pairs; ``SmoothingReport.reassociation`` counts what was done.
+
+    ``gate_probability`` (default 0.999, the tracker's association gate; None: off): after
+    re-association, drop every detection whose leave-one-out normalised innovation
+    against its own smoothed track is outside that chi-square gate and re-smooth the tracks that lost one
+    (:mod:`.gating`); the row's ``extra["gated_out"]`` lists them, ``SmoothingReport.gating`` counts them.
 
     Rows with status ``deleted`` are passed through. Output keeps the input
     row order. ``total_time_limit_s`` bounds the whole run: tracks left when
@@ -749,6 +759,7 @@ def smooth_tracks(
         for i, s in zip(order, res.states):
             out[i] = s
     stats = None
+    cur_rows: dict = {}
     if reassociate:
         from .reassociation import DEFAULT_MARGIN, reassociation_pass
 
@@ -806,4 +817,37 @@ def smooth_tracks(
                     out[i] = s
         stats["reassigned_scans"] = len(scans_changed)
         stats["seconds"] = time.perf_counter() - t_re
-    return SmoothingReport(out, results, issues, stats)
+        cur_rows = rows_by_track
+    gating = None
+    if gate_probability is not None:
+        from .gating import gate_pass
+
+        t_g = time.perf_counter()
+        g_orders = {track: sorted(idx, key=lambda i: rows[i].t) for track, idx in per_track.items()
+                    if track in results}
+        current = {track: [rows[i] for i in o] for track, o in g_orders.items()}
+        current.update(cur_rows)  # the re-associated rows
+        g_rows, rejected = gate_pass(site, det_by_id, current, results, kernel, float(gate_probability))
+        gating = {"gate_probability": float(gate_probability), "rejected_detections": 0, "resmoothed_tracks": [],
+                  "rejected": {}}
+        for track, trows in g_rows.items():
+            prev = results[track]
+            if q_segment_s is not None and isinstance(prev.final_motion, StepScaledMotion):
+                # warm: from the first smoothing's segment scales and solution (same state times)
+                res = _smooth_track_segments(site, trows, det_by_id, default_motion() if motion is None else motion,
+                                             kernel, max_iterations, time_limit_s, prior_inflation,
+                                             float(q_segment_s), warm=(prev.final_motion.scales, prev.state_x))
+            else:
+                res = smooth_track(site, trows, det_by_id, motion, kernel, max_iterations, time_limit_s,
+                                   prior_inflation, q_scales, q_vertical_scales, q_segment_s)
+            if not res.smoothed:
+                issues.append(SmoothingIssue("not smoothed after gating: its first smoothing kept", track))
+                continue
+            results[track] = res
+            gating["resmoothed_tracks"].append(track)
+            gating["rejected_detections"] += len(rejected[track])
+            gating["rejected"][track] = list(rejected[track])
+            for i, s_out in zip(g_orders[track], res.states):
+                out[i] = s_out
+        gating["seconds"] = time.perf_counter() - t_g
+    return SmoothingReport(out, results, issues, stats, gating)
