@@ -41,13 +41,18 @@ from droneshield.tracking.smoothing import (
     rts_smooth_tracks,
     smooth_tracks,
 )
+from droneshield.tracking.smoothing.batch import first_state_prior
 from droneshield.tracking.smoothing.consistency import nees_interval_correlated
+from droneshield.tracking.smoothing.flight_models import VerticalOUVelocity
 
 from droneshield.evaluation.pcrlb import trajectory_pcrlb
 from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
 
 Q_SMOOTH = 3.0  # m^2/s^3: horizontal CV spectral density of the smoother, RTS and the bound
 Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than heading (the weak axis of bearings)
+# s: correlation time of the smoother's climb rate (OU vertical velocity, VerticalOUVelocity; the library
+# default); set from --tau-vertical-s in main (0: the random-walk climb rate of CV, the model before)
+TAU_VERTICAL = {"s": 5.0}
 
 
 Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # per-track process-noise scales tried (evidence picks one)
@@ -63,7 +68,28 @@ SEED = {"seed": None}
 
 
 def _motion():
+    """The headline smoother's motion model (the library default with --tau-vertical-s 5)."""
+    if not TAU_VERTICAL["s"]:
+        return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
+    return VerticalOUVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL, tau_vertical_s=TAU_VERTICAL["s"])
+
+
+def _rts_motion():
+    """The RTS baseline's model: CV 3 / 0.3 (the library's RTS default). The filter rows are the tracker's
+    posteriors under its own (CV-mode) models; an RTS pass with the OU climb rate on them divides the
+    backward gain by e^(-dt/tau) at every step and amplifies their vertical-velocity errors (measured)."""
     return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
+
+
+def _pcrlb_prior(motion):
+    """Bound before the first report: nearly none (trajectory_pcrlb's default), plus the motion model's own
+    first-state prior (the OU climb rate's stationary variance), which the smoother has too."""
+    B0 = np.diag([1e6] * 3 + [1e4] * 3)
+    own = first_state_prior(motion)
+    if own is None:
+        return B0
+    H, _, C = own
+    return np.linalg.inv(np.linalg.inv(B0) + H.T @ np.linalg.solve(C, H))
 
 
 def _smooth(site, dets, rows, kernel=KERNEL):
@@ -179,13 +205,14 @@ def section_passive(quick: bool):
     t0 = time.perf_counter()
     seg_off = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, reassociate=False, **SMOOTHER)
     t_seg_off = time.perf_counter() - t0
-    rts = rts_smooth_tracks(rows, motion=motion)
+    rts = rts_smooth_tracks(rows, motion=_rts_motion())
+    rts_smoother_model = rts_smooth_tracks(rows, motion=motion)  # reported only (see _rts_motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
     vscales = {trk: (r.q_vertical_scale or 1.0) for trk, r in rep.results.items()}
     rts_same_q = []
     for trk, sc in scales.items():
         rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk],
-                                        motion=ScaledMotion(motion, sc, vscales[trk]))
+                                        motion=ScaledMotion(_rts_motion(), sc, vscales[trk]))
     TT = TruthTable.from_states(truth)
     match_all = _match(rows, TT)
     # Tracks the headline smoother could not smooth (docs/smoothing.md "Bad input": fewer than two usable
@@ -214,16 +241,19 @@ def section_passive(quick: bool):
         x_true = TT.at(t_rep)[:, j]
         ok = np.isfinite(x_true[:, 0])
         t_rows = np.array([rows[i].t for i in idx])
-        sums = [0.0, 0.0, 0.0, len(t_rows)]
+        sums = [0.0, 0.0, 0.0, len(t_rows), 0.0]
         for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0), vscales.get(trk, 1.0))),
-                          ("fixed", motion)):
-            b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo)
+                          ("fixed", motion), ("cv", _rts_motion())):
+            b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo,
+                                 prior_cov=_pcrlb_prior(mo))
             k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
             if which == "adaptive":
                 sums[0] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
                 sums[2] = float(np.sum(b.filter_rmse_pos_m[k] ** 2))
-            else:
+            elif which == "fixed":
                 sums[1] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+            else:
+                sums[4] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
         bound_sq[trk] = sums
 
     def bound(tracks, col):
@@ -231,6 +261,7 @@ def section_passive(quick: bool):
         return float(np.sqrt(sum(bound_sq[t][col] for t in tracks) / max(n, 1)))
 
     pcrlb_s, pcrlb_fixed, pcrlb_f = bound(match, 0), bound(match, 1), bound(match, 2)
+    pcrlb_cv = bound(match, 4)
     eg, Pg = errors(seg.tracks, match)
     lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(seg.tracks, match, 3), 3)
     lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(seg.tracks, match, 6), 6)
@@ -313,7 +344,13 @@ def section_passive(quick: bool):
         "ratio_smoothed_over_filter": rmse(eg) / rmse(ef),
         "ratio_smoothed_over_rts": rmse(eg) / rmse(er),
         "ratio_smoothed_over_pcrlb": rmse(eg) / pcrlb_fixed,
+        "motion": getattr(motion, "name", type(motion).__name__),
+        "tau_vertical_s": TAU_VERTICAL["s"] or None,
         "seed": SEED["seed"],
+        "rts_motion": "cv",
+        "rmse_rts_with_the_smoothers_motion_m": rmse(errors(rts_smoother_model, match)[0]),
+        "pcrlb_smoothing_rmse_m_cv_model": pcrlb_cv,
+        "ratio_smoothed_over_pcrlb_cv_model": rmse(eg) / pcrlb_cv,
         "nees_pos_smoothed": nees(eg, Pg, 3),
         "nees_pos_interval_95": [lo3, hi3],
         "nees6_smoothed": nees(eg, Pg, 6),
@@ -396,7 +433,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     return {
         "section": "bias",
         "smoother": _smoother_name(),
-        "calibration_model": "fixed q (one CV model): the joint bias estimate",
+        "calibration_model": "fixed q (one model, the smoother's motion): the joint bias estimate",
         "true_bias_deg": {"rf1": 3.0},
         "estimated_bias_deg": {k: v for k, v in total.items() if k in cal.sensors},
         "last_round_sigma_deg": {sid: c.sigma_deg for sid, c in cal.sensors.items()},
@@ -596,9 +633,13 @@ def main(argv=None) -> int:
     ap.add_argument("--q-segment-s", type=float, default=Q_SEGMENT_S,
                     help="segment length (s) of the per-segment process-noise scales of the headline smoother, "
                          "used by every section (0: one fixed model)")
+    ap.add_argument("--tau-vertical-s", type=float, default=TAU_VERTICAL["s"],
+                    help="correlation time (s) of the smoother's OU climb rate (default 5, the library's; "
+                         "0: the random-walk climb rate of CV)")
     ap.add_argument("--seed", type=int, default=None,
                     help="seed of the passive-only scenario (passive, bias, outliers; default: the scenario's, 3)")
     a = ap.parse_args(argv)
+    TAU_VERTICAL["s"] = a.tau_vertical_s if a.tau_vertical_s and a.tau_vertical_s > 0 else 0.0
     SEED["seed"] = a.seed
     wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
     results = {}

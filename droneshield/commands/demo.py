@@ -81,11 +81,10 @@ def run(args) -> int:
     report["metrics"] = metrics
 
     # 3b. Smooth (factor graph, issue 4): filtered vs smoothed error against truth ------------------
-    from droneshield.tracking.motion import ConstantVelocity
-    from droneshield.tracking.smoothing import smooth_tracks
+    from droneshield.tracking.smoothing import default_motion, smooth_tracks
 
     t0 = time.perf_counter()
-    motion = ConstantVelocity(3.0, q_vertical_mps2=0.3)  # the `droneshield smooth` defaults
+    motion = default_motion()  # the `droneshield smooth` defaults
     smoothed = smooth_tracks(sim.site, sim.detections, snapshots, motion=motion).tracks
     smooth_s = time.perf_counter() - t0
     formats.write_tracks(os.path.join(args.out, "smoothed.jsonl"), smoothed)

@@ -1,13 +1,15 @@
 """``droneshield smooth``: factor-graph smoothing of recorded tracks.
 
     droneshield smooth --site site.json --detections detections.jsonl --tracks tracks.jsonl --out smoothed.jsonl
-                       [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
+                       [--robust huber|cauchy|none] [--q-mps2 3] [--q-vertical-mps2 0.3] [--tau-vertical-s 5] [--adapt-q] [--max-iterations 30] [--time-limit-s 30]
                        [--q-segment-s 4] [--no-reassociate] [--no-gate] [--reassociation-margin 2.944]
 
 The process noise is estimated per 4 s segment of each track by default
 (``--q-segment-s``; ``--q-segment-s 0`` or ``--adapt-q`` use one fixed CV model
 per run or per track): the configuration of the acceptance figures in
-``docs/smoothing.md``.
+``docs/smoothing.md``. The climb rate reverts to level flight with time
+constant ``--tau-vertical-s`` (default 5 s; ``0``: the random-walk climb rate
+of constant velocity); ``--rts`` always uses constant velocity.
 
 Writes the same ``tracks.jsonl`` format: every input row, with each track's
 state and covariance replaced by the smoothed ones (``"smoothed": true`` in
@@ -58,6 +60,9 @@ def add_smoothing_options(parser: argparse.ArgumentParser) -> None:
                         help="constant-velocity horizontal acceleration noise spectral density, m^2/s^3 (default 3)")
     parser.add_argument("--q-vertical-mps2", type=float, default=0.3,
                         help="vertical spectral density, m^2/s^3 (default 0.3: drones hold altitude)")
+    parser.add_argument("--tau-vertical-s", type=float, default=5.0,
+                        help="time constant (s) with which the climb rate reverts to level flight (Ornstein-Uhlenbeck "
+                             "vertical velocity; default 5; 0 = random-walk climb rate, plain constant velocity)")
     parser.add_argument("--adapt-q", action="store_true",
                         help="one process-noise scale per track (1/8 .. 8 x) of highest evidence (7 solves) instead "
                              "of per-segment scales (ignored when --q-segment-s > 0 is given)")
@@ -102,6 +107,9 @@ def _check(args):
         raise ValueError(f"--q-mps2 must be > 0, got {args.q_mps2}")
     if not (args.q_vertical_mps2 > 0):
         raise ValueError(f"--q-vertical-mps2 must be > 0, got {args.q_vertical_mps2}")
+    tau = getattr(args, "tau_vertical_s", 0.0)
+    if not (tau >= 0):
+        raise ValueError(f"--tau-vertical-s must be >= 0 s (0 = constant velocity), got {tau}")
     if args.max_iterations < 1:
         raise ValueError(f"--max-iterations must be >= 1, got {args.max_iterations}")
     if not (args.time_limit_s > 0):
@@ -114,11 +122,16 @@ def _check(args):
         raise ValueError(f"--reassociation-margin must be >= 0, got {margin}")
 
 
-def motion_from_args(args):
-    """The CV motion model the options describe."""
+def motion_from_args(args, rts: bool = False):
+    """The motion model the options describe: CV horizontally, OU climb rate (CV for ``--tau-vertical-s 0``
+    and for the RTS baseline, which smooths the tracker's CV-mode posteriors)."""
     from droneshield.tracking.motion import ConstantVelocity
+    from droneshield.tracking.smoothing.flight_models import VerticalOUVelocity
 
-    return ConstantVelocity(args.q_mps2, q_vertical_mps2=args.q_vertical_mps2)
+    tau = getattr(args, "tau_vertical_s", 0.0)
+    if rts or not tau:
+        return ConstantVelocity(args.q_mps2, q_vertical_mps2=args.q_vertical_mps2)
+    return VerticalOUVelocity(args.q_mps2, q_vertical_mps2=args.q_vertical_mps2, tau_vertical_s=tau)
 
 
 def smooth_rows(site, detections, tracks, args):
@@ -161,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     if args.rts:
         from droneshield.tracking.smoothing import rts_smooth_tracks
 
-        rows, issues = rts_smooth_tracks(tracks, motion_from_args(args)), []
+        rows, issues = rts_smooth_tracks(tracks, motion_from_args(args, rts=True)), []
         summary = {"tracks": len({r.track for r in tracks}), "method": "rts"}
     else:
         rows, issues, summary = smooth_rows(site, dets, tracks, args)

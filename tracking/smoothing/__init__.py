@@ -9,6 +9,8 @@ degrees at the API, radians inside the factors.
 * :func:`calibrate_sensors` — per-sensor azimuth bias / position error (:mod:`.calibration`).
 * :func:`locate_emitter` — static pilot emitter from RF bearings (:mod:`.emitter`).
 * :func:`rts_smooth_tracks` — the Rauch–Tung–Striebel baseline (:mod:`.rts`).
+* :class:`VerticalOUVelocity` — the smoother's default flight model: CV horizontally, a climb rate that
+  reverts to level flight (:mod:`.flight_models`).
 * smoothing-time re-association of contested scans, on by default in :func:`smooth_tracks`
   (:mod:`.reassociation`), after smoothing-time gating of each track's own detections (:mod:`.gating`).
 """
@@ -20,6 +22,7 @@ from .batch import (
     SmoothingIssue,
     SmoothingReport,
     StepScaledMotion,
+    cv_motion,
     default_motion,
     log_evidence,
     smooth_track,
@@ -34,6 +37,7 @@ from .calibration import (
 )
 from .emitter import EmitterEstimate, error_ellipse, locate_emitter
 from .engine import LeastSquaresProblem
+from .flight_models import VerticalOUVelocity
 from .gating import DEFAULT_GATE_PROBABILITY
 from .fixed_lag import FixedLagSmoother
 from .rts import rts_smooth, rts_smooth_tracks
@@ -52,9 +56,11 @@ __all__ = [
     "SmoothingIssue",
     "SmoothingReport",
     "StepScaledMotion",
+    "VerticalOUVelocity",
     "apply_calibration",
     "calibrate_sensors",
     "corrected_site",
+    "cv_motion",
     "default_motion",
     "error_ellipse",
     "locate_emitter",

@@ -6,9 +6,11 @@ and each time of a detection it used). What constrains it:
 
 * a weak prior on the first state (the tracker's first snapshot, its
   covariance inflated by ``prior_inflation`` so the detections are not counted
-  twice in effect);
+  twice in effect), and the motion model's own prior on it where it has one
+  (:func:`first_state_prior`: the stationary climb rate of the default model);
 * a motion factor between consecutive states (:func:`factors.motion_rows`:
-  exact discrete white-noise acceleration, or any 6-D linear motion model);
+  exact discrete, by default CV horizontally and an Ornstein–Uhlenbeck climb
+  rate, :class:`~.flight_models.VerticalOUVelocity`; any 6-D linear motion model);
 * one measurement factor for every detection id the track's snapshots list,
   of every kind (azimuth, az/el, az/el/range, camera pixel, ADS-B position,
   acoustic with the propagation delay), through the tracker's own models, with
@@ -42,10 +44,12 @@ from ..measurements import measurement_for
 from ..motion import ConstantVelocity
 from .engine import KERNELS, LeastSquaresProblem, SolveResult
 from .factors import motion_rows
+from .flight_models import VerticalOUVelocity
 from .gating import DEFAULT_GATE_PROBABILITY
 
 __all__ = [
     "DEFAULT_REASSOCIATE",
+    "DEFAULT_TAU_VERTICAL_S",
     "MERGE_TOL_S",
     "SmoothedTrack",
     "SmoothingIssue",
@@ -53,6 +57,8 @@ __all__ = [
     "StepScaledMotion",
     "TrackGraph",
     "add_track_graph",
+    "cv_motion",
+    "first_state_prior",
     "segment_q_em",
     "smooth_track",
     "smooth_tracks",
@@ -67,10 +73,22 @@ DEFAULT_Q_SEGMENT_S = 4.0
 DEFAULT_REASSOCIATE = True
 
 
-def default_motion():
+# s: correlation time of the climb rate of the smoother's default flight model (VerticalOUVelocity)
+DEFAULT_TAU_VERTICAL_S = 5.0
+
+
+def cv_motion():
     """CV with 3 m^2/s^3 horizontally and 0.3 vertically: drones hold altitude far better than heading,
-    and height is the axis bearings observe worst (``benchmarks/smoothing.py`` measures the effect)."""
+    and height is the axis bearings observe worst (``benchmarks/smoothing.py`` measures the effect).
+    The default of the RTS baseline and of the fixed-lag smoother."""
     return ConstantVelocity(3.0, q_vertical_mps2=0.3)
+
+
+def default_motion():
+    """The batch smoother's default flight model: CV 3 m^2/s^3 horizontally; vertically the same
+    short-term density 0.3 m^2/s^3 with a climb rate that reverts to level flight with time constant
+    :data:`DEFAULT_TAU_VERTICAL_S` (:class:`~.flight_models.VerticalOUVelocity`, docs/smoothing.md)."""
+    return VerticalOUVelocity(3.0, q_vertical_mps2=0.3, tau_vertical_s=DEFAULT_TAU_VERTICAL_S)
 
 
 @dataclass(frozen=True)
@@ -237,6 +255,13 @@ def add_track_graph(
     vars_ = problem.add_variables(x0)
     P0 = _spd(snaps[0].covariance_array * prior_inflation)
     problem.add_prior(vars_[var_of([snaps[0].t])], snaps[0].state[None], P0[None])
+    own = first_state_prior(motion)
+    if own is not None:
+        # the motion model's own (stationary) prior on the first state, e.g. the climb rate of
+        # VerticalOUVelocity: without it an OU velocity extrapolated back from a diffuse start grows as e^(t/tau)
+        H, m, C = own
+        Wp = np.linalg.inv(np.linalg.cholesky(C))
+        problem.add_linear(vars_[:1], (Wp @ H)[None], (Wp @ m)[None])
     if len(t_s) > 1:
         mo = motion if q_step_scales is None else StepScaledMotion(motion, np.asarray(q_step_scales, float))
         Aa, Ab = motion_rows(mo, np.diff(t_s))
@@ -278,6 +303,33 @@ def add_track_graph(
         issues.append(SmoothingIssue(f"only {n_used} usable detection(s): nothing to smooth, filter rows kept", track))
     snap_vars = vars_[var_of([s.t for s in snaps])]
     return TrackGraph(track, t_s, vars_, list(snaps), snap_vars, n_used, used_sensors, issues)
+
+
+def first_state_prior(motion):
+    """The motion model's own prior on a track's first state, ``(H (m, 6), mean (m,), cov (m, m))``, or None.
+
+    A model whose state is stationary on some components (the OU climb rate of
+    :class:`~.flight_models.VerticalOUVelocity`) says how those components are
+    distributed before any detection: ``H x ~ N(mean, cov)``. It is a property
+    of the configured model, so the process-noise scales (:class:`ScaledMotion`,
+    :class:`StepScaledMotion`, fitted to the data) do not change it. CV has none.
+    """
+    base = motion
+    while isinstance(base, (ScaledMotion, StepScaledMotion)):
+        base = base.motion
+    f = getattr(base, "first_state_prior", None)
+    return None if f is None else f()
+
+
+def _first_state_cov(snaps, motion, prior_inflation: float) -> np.ndarray:
+    """Covariance (6, 6) of all priors on the first state: the inflated first row and the model's own."""
+    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    own = first_state_prior(motion)
+    if own is None:
+        return P0
+    H, _, C = own
+    info = np.linalg.inv(P0) + H.T @ np.linalg.solve(C, H)
+    return _spd(np.linalg.inv(0.5 * (info + info.T)))
 
 
 def _rows(graph: TrackGraph, X: np.ndarray, P: np.ndarray, var_pos: Mapping[int, int]) -> list[TrackState]:
@@ -469,7 +521,7 @@ def segment_q_em(
     Wbar = Ab
     F = np.asarray(motion.transition(dt), dtype=float)[:, :6, :6]
     Qbar = np.asarray(motion.process_noise(dt), dtype=float)[:, :6, :6]
-    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    P0 = _first_state_cov(snaps, motion, prior_inflation)
     seg = np.floor((graph.t_s[:-1] - graph.t_s[0]) / float(segment_s)).astype(np.int64)
     use = (dt >= min_dt_s).astype(float)
     n_seg = int(seg.max()) + 1
@@ -520,6 +572,9 @@ def log_evidence(problem: LeastSquaresProblem, x: np.ndarray, graph: TrackGraph,
     ld_post = sum(float(np.sum(np.log(np.abs(np.diag(bn.at(i).R()))))) for i in range(bn.size()))
     Q = np.asarray(motion.process_noise(np.diff(graph.t_s)), dtype=float)[:, :6, :6] if len(graph.t_s) > 1 else None
     ld_prior = -0.5 * float(np.linalg.slogdet(prior_cov)[1])
+    own = first_state_prior(motion)
+    if own is not None:  # the normaliser of the model's own first-state prior factor
+        ld_prior -= 0.5 * float(np.linalg.slogdet(own[2])[1])
     if Q is not None:
         ld_prior -= 0.5 * float(np.sum(np.linalg.slogdet(Q + np.eye(6)[None] * 1e-12)[1]))
     return -problem.cost(x) + ld_prior - ld_post

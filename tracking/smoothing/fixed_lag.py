@@ -16,6 +16,9 @@ inside iSAM2 costs about 0.3 ms per call (gtsam 4.3, measured), which alone
 would exceed the 5 ms per-step budget at 20 tracks; the filter posterior is
 within a few sigma of the smoothed state, where the linearisation error is
 second order. The batch smoother (:mod:`.batch`) relinearises everything.
+The default motion model is CV 3 / 0.3 m^2/s^3 (:func:`~.batch.cv_motion`),
+not the batch smoother's OU climb rate, whose stationary first-state prior
+this smoother does not add.
 
 Use::
 
@@ -42,7 +45,7 @@ import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
 
 from ..measurements import measurement_for
-from .batch import SmoothingIssue, _spd, default_motion
+from .batch import SmoothingIssue, _spd, cv_motion
 from .engine import robust_weight
 from .factors import motion_rows
 
@@ -65,7 +68,7 @@ class FixedLagSmoother:
             raise ValueError(f"lag_s must be finite and > 0, got {lag_s!r}")
         self.site = site
         self.lag_s = float(lag_s)
-        self.motion = default_motion() if motion is None else motion
+        self.motion = cv_motion() if motion is None else motion
         self.kernel = kernel
         self.prior_inflation = float(prior_inflation)
         self.covariances = covariances

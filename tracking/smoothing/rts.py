@@ -2,8 +2,13 @@ r"""Rauch–Tung–Striebel smoothing of the tracker's filtered rows: the baseli
 
 Frame and units: ENU m, m/s, s. Input: a track's filtered posteriors
 :math:`(x_{k|k}, P_{k|k})` at its update times (the rows of ``tracks.jsonl``);
-the same motion model as the factor-graph smoother gives :math:`F_k, Q_k`
-between consecutive rows. Backward pass (Rauch, Tung, Striebel 1965):
+a motion model (default :func:`~.batch.cv_motion`, CV 3 / 0.3 m^2/s^3) gives
+:math:`F_k, Q_k` between consecutive rows. Not the factor-graph smoother's OU
+climb rate: the rows are the tracker's posteriors under its own CV-mode
+models, and with :math:`F_{vv} = e^{-\Delta t/\tau} < 1` the backward gain
+on the climb rate is about :math:`e^{\Delta t/\tau} > 1` at every step, so
+the pass amplifies their vertical-velocity errors back in time (measured on
+the passive-only scenario, docs/smoothing.md). Backward pass (Rauch, Tung, Striebel 1965):
 
 .. math::
     P_{k+1|k} = F_k P_{k|k} F_k^T + Q_k,\qquad
@@ -24,14 +29,14 @@ from dataclasses import replace
 import numpy as np
 from droneshield.core.types import TrackState
 
-from .batch import default_motion
+from .batch import cv_motion
 
 __all__ = ["rts_smooth", "rts_smooth_tracks"]
 
 
 def rts_smooth(x: np.ndarray, P: np.ndarray, t_s: np.ndarray, motion=None) -> tuple[np.ndarray, np.ndarray]:
     """RTS-smoothed states (K, 6) and covariances (K, 6, 6) of filtered ``x`` (K, 6), ``P`` (K, 6, 6) at ``t_s`` (K,) s."""
-    motion = default_motion() if motion is None else motion
+    motion = cv_motion() if motion is None else motion
     x = np.asarray(x, dtype=float)
     P = np.asarray(P, dtype=float)
     t = np.asarray(t_s, dtype=float)
