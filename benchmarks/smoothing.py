@@ -41,13 +41,18 @@ from droneshield.tracking.smoothing import (
     rts_smooth_tracks,
     smooth_tracks,
 )
+from droneshield.tracking.smoothing.batch import first_state_prior
 from droneshield.tracking.smoothing.consistency import nees_interval_correlated
+from droneshield.tracking.smoothing.flight_models import VerticalOUVelocity
 
 from droneshield.evaluation.pcrlb import trajectory_pcrlb
 from droneshield.evaluation.tracking_metrics import TruthTable, nees_interval
 
 Q_SMOOTH = 3.0  # m^2/s^3: horizontal CV spectral density of the smoother, RTS and the bound
 Q_VERTICAL = 0.3  # m^2/s^3: vertical; drones hold altitude far better than heading (the weak axis of bearings)
+# s: correlation time of the smoother's climb rate (OU vertical velocity, VerticalOUVelocity; the library
+# default); set from --tau-vertical-s in main (0: the random-walk climb rate of CV, the model before)
+TAU_VERTICAL = {"s": 5.0}
 
 
 Q_SCALES = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # per-track process-noise scales tried (evidence picks one)
@@ -58,10 +63,33 @@ Q_SEGMENT_S = 4.0  # s: segment length of the per-segment process-noise scales (
 KERNEL = "huber"
 # the headline smoother: every section uses it (set from --q-segment-s in main; None = one fixed model)
 SMOOTHER = {"q_segment_s": Q_SEGMENT_S}
+# the passive-only scenario's seed (None: the scenario's own, 3); set from --seed in main
+SEED = {"seed": None}
 
 
 def _motion():
+    """The headline smoother's motion model (the library default with --tau-vertical-s 5)."""
+    if not TAU_VERTICAL["s"]:
+        return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
+    return VerticalOUVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL, tau_vertical_s=TAU_VERTICAL["s"])
+
+
+def _rts_motion():
+    """The RTS baseline's model: CV 3 / 0.3 (the library's RTS default). The filter rows are the tracker's
+    posteriors under its own (CV-mode) models; an RTS pass with the OU climb rate on them divides the
+    backward gain by e^(-dt/tau) at every step and amplifies their vertical-velocity errors (measured)."""
     return ConstantVelocity(Q_SMOOTH, q_vertical_mps2=Q_VERTICAL)
+
+
+def _pcrlb_prior(motion):
+    """Bound before the first report: nearly none (trajectory_pcrlb's default), plus the motion model's own
+    first-state prior (the OU climb rate's stationary variance), which the smoother has too."""
+    B0 = np.diag([1e6] * 3 + [1e4] * 3)
+    own = first_state_prior(motion)
+    if own is None:
+        return B0
+    H, _, C = own
+    return np.linalg.inv(np.linalg.inv(B0) + H.T @ np.linalg.solve(C, H))
 
 
 def _smooth(site, dets, rows, kernel=KERNEL):
@@ -140,7 +168,7 @@ def _simulate(name, duration_s=None):
     sc = load_scenario(name)
     if duration_s is not None:
         sc = sc.with_duration(duration_s)
-    return simulate(sc)
+    return simulate(sc, seed=SEED["seed"])
 
 
 def _track(site, dets):
@@ -177,13 +205,14 @@ def section_passive(quick: bool):
     t0 = time.perf_counter()
     seg_off = smooth_tracks(site, dets, rows, motion=motion, kernel=KERNEL, reassociate=False, **SMOOTHER)
     t_seg_off = time.perf_counter() - t0
-    rts = rts_smooth_tracks(rows, motion=motion)
+    rts = rts_smooth_tracks(rows, motion=_rts_motion())
+    rts_smoother_model = rts_smooth_tracks(rows, motion=motion)  # reported only (see _rts_motion)
     scales = {trk: (r.q_scale or 1.0) for trk, r in rep.results.items()}
     vscales = {trk: (r.q_vertical_scale or 1.0) for trk, r in rep.results.items()}
     rts_same_q = []
     for trk, sc in scales.items():
         rts_same_q += rts_smooth_tracks([r for r in rows if r.track == trk],
-                                        motion=ScaledMotion(motion, sc, vscales[trk]))
+                                        motion=ScaledMotion(_rts_motion(), sc, vscales[trk]))
     TT = TruthTable.from_states(truth)
     match_all = _match(rows, TT)
     # Tracks the headline smoother could not smooth (docs/smoothing.md "Bad input": fewer than two usable
@@ -212,16 +241,19 @@ def section_passive(quick: bool):
         x_true = TT.at(t_rep)[:, j]
         ok = np.isfinite(x_true[:, 0])
         t_rows = np.array([rows[i].t for i in idx])
-        sums = [0.0, 0.0, 0.0, len(t_rows)]
+        sums = [0.0, 0.0, 0.0, len(t_rows), 0.0]
         for which, mo in (("adaptive", ScaledMotion(motion, scales.get(trk, 1.0), vscales.get(trk, 1.0))),
-                          ("fixed", motion)):
-            b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo)
+                          ("fixed", motion), ("cv", _rts_motion())):
+            b = trajectory_pcrlb(site, t_rep[ok], x_true[ok], [sched[t] for t in t_rep[ok]], mo,
+                                 prior_cov=_pcrlb_prior(mo))
             k = np.clip(np.searchsorted(b.t_s, t_rows + 1e-9) - 1, 0, b.t_s.size - 1)
             if which == "adaptive":
                 sums[0] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
                 sums[2] = float(np.sum(b.filter_rmse_pos_m[k] ** 2))
-            else:
+            elif which == "fixed":
                 sums[1] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
+            else:
+                sums[4] = float(np.sum(b.smooth_rmse_pos_m[k] ** 2))
         bound_sq[trk] = sums
 
     def bound(tracks, col):
@@ -229,6 +261,7 @@ def section_passive(quick: bool):
         return float(np.sqrt(sum(bound_sq[t][col] for t in tracks) / max(n, 1)))
 
     pcrlb_s, pcrlb_fixed, pcrlb_f = bound(match, 0), bound(match, 1), bound(match, 2)
+    pcrlb_cv = bound(match, 4)
     eg, Pg = errors(seg.tracks, match)
     lo3c, hi3c, neff3 = nees_interval_correlated(nees_series(seg.tracks, match, 3), 3)
     lo6c, hi6c, neff6 = nees_interval_correlated(nees_series(seg.tracks, match, 6), 6)
@@ -278,6 +311,11 @@ def section_passive(quick: bool):
                                for trk, m in match.items()},
         "smooth_s": t_seg_off,
     }
+    g_stats = dict(seg.gating or {})
+    g_rej = g_stats.pop("rejected", {})
+    # evaluation only: was each detection the gate removed from a track another object's (or clutter)?
+    gating = {**g_stats, "rejected_of_the_tracks_own_object": sum(
+        1 for trk, ids in g_rej.items() for d in ids if truth_of.get(d) == obj_of.get(trk))}
     reassociation = {**re_stats, "moved_detections_on_their_objects_track": right,
                      "moved_detections": len(changes),
                      "scans": sorted({(c["sensor"], round(c["t"], 3)) for c in changes})}
@@ -306,6 +344,13 @@ def section_passive(quick: bool):
         "ratio_smoothed_over_filter": rmse(eg) / rmse(ef),
         "ratio_smoothed_over_rts": rmse(eg) / rmse(er),
         "ratio_smoothed_over_pcrlb": rmse(eg) / pcrlb_fixed,
+        "motion": getattr(motion, "name", type(motion).__name__),
+        "tau_vertical_s": TAU_VERTICAL["s"] or None,
+        "seed": SEED["seed"],
+        "rts_motion": "cv",
+        "rmse_rts_with_the_smoothers_motion_m": rmse(errors(rts_smoother_model, match)[0]),
+        "pcrlb_smoothing_rmse_m_cv_model": pcrlb_cv,
+        "ratio_smoothed_over_pcrlb_cv_model": rmse(eg) / pcrlb_cv,
         "nees_pos_smoothed": nees(eg, Pg, 3),
         "nees_pos_interval_95": [lo3, hi3],
         "nees6_smoothed": nees(eg, Pg, 6),
@@ -316,6 +361,7 @@ def section_passive(quick: bool):
         "nees_pos_per_track": per_track_g,
         "segment_smooth_s": t_seg,
         "reassociation": reassociation,
+        "gating": gating,
         "no_reassociation": no_reassociation,
         "fixed_q": {"rmse_smoothed_m": rmse(ex), "ratio_over_filter": rmse(ex) / rmse(ef),
                     "ratio_over_rts": rmse(ex) / rmse(er), "ratio_over_pcrlb": rmse(ex) / pcrlb_fixed,
@@ -387,7 +433,7 @@ def section_bias(quick: bool, ctx, rounds: int = 5, tol_deg: float = 0.05):
     return {
         "section": "bias",
         "smoother": _smoother_name(),
-        "calibration_model": "fixed q (one CV model): the joint bias estimate",
+        "calibration_model": "fixed q (one model, the smoother's motion): the joint bias estimate",
         "true_bias_deg": {"rf1": 3.0},
         "estimated_bias_deg": {k: v for k, v in total.items() if k in cal.sensors},
         "last_round_sigma_deg": {sid: c.sigma_deg for sid, c in cal.sensors.items()},
@@ -417,10 +463,12 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
     used = {d for r in rows for d in r.detections}
     out_dets = []
     n_out = 0
+    replaced = set()
     for d in dets:
         if d.id in used and d.az_deg is not None and rng.random() < fraction:
             d = replace(d, az_deg=float(rng.uniform(0.0, 360.0)))
             n_out += 1
+            replaced.add(d.id)
         out_dets.append(d)
     res = {"section": "outliers", "smoother": _smoother_name(), "fraction": fraction, "outliers": n_out,
            "rmse_figures_over": "rows of the tracks the clean run smoothed (a track a run with outliers fails to "
@@ -435,6 +483,10 @@ def section_outliers(quick: bool, ctx, fraction: float = 0.05, seed: int = 11):
         res[f"all_rows_rmse_{name}_m"] = rmse(errors(rep.tracks, match)[0])
         res[f"not_smoothed_{name}"] = sorted(str(k) for k, r in rep.results.items() if not r.smoothed)
         res[f"issues_{name}"] = [str(i) for i in rep.issues][:5]
+        rej = {d for ids in (rep.gating or {}).get("rejected", {}).values() for d in ids}
+        res[f"gated_out_{name}"] = len(rej)
+        if name != "clean_huber":
+            res[f"gated_out_{name}_replaced_bearings"] = len(rej & replaced)
     res["ratio_huber_outliers_over_clean"] = res["rmse_outliers_huber_m"] / res["rmse_clean_huber_m"]
     res["ratio_cauchy_outliers_over_clean"] = res["rmse_outliers_cauchy_m"] / res["rmse_clean_huber_m"]
     res["ratio_nonrobust_outliers_over_clean"] = res["rmse_outliers_none_m"] / res["rmse_clean_huber_m"]
@@ -581,7 +633,14 @@ def main(argv=None) -> int:
     ap.add_argument("--q-segment-s", type=float, default=Q_SEGMENT_S,
                     help="segment length (s) of the per-segment process-noise scales of the headline smoother, "
                          "used by every section (0: one fixed model)")
+    ap.add_argument("--tau-vertical-s", type=float, default=TAU_VERTICAL["s"],
+                    help="correlation time (s) of the smoother's OU climb rate (default 5, the library's; "
+                         "0: the random-walk climb rate of CV)")
+    ap.add_argument("--seed", type=int, default=None,
+                    help="seed of the passive-only scenario (passive, bias, outliers; default: the scenario's, 3)")
     a = ap.parse_args(argv)
+    TAU_VERTICAL["s"] = a.tau_vertical_s if a.tau_vertical_s and a.tau_vertical_s > 0 else 0.0
+    SEED["seed"] = a.seed
     wanted = set(a.only or ["passive", "bias", "outliers", "emitter", "speed"])
     results = {}
     ctx = None

@@ -6,9 +6,11 @@ and each time of a detection it used). What constrains it:
 
 * a weak prior on the first state (the tracker's first snapshot, its
   covariance inflated by ``prior_inflation`` so the detections are not counted
-  twice in effect);
+  twice in effect), and the motion model's own prior on it where it has one
+  (:func:`first_state_prior`: the stationary climb rate of the default model);
 * a motion factor between consecutive states (:func:`factors.motion_rows`:
-  exact discrete white-noise acceleration, or any 6-D linear motion model);
+  exact discrete, by default CV horizontally and an Ornstein–Uhlenbeck climb
+  rate, :class:`~.flight_models.VerticalOUVelocity`; any 6-D linear motion model);
 * one measurement factor for every detection id the track's snapshots list,
   of every kind (azimuth, az/el, az/el/range, camera pixel, ADS-B position,
   acoustic with the propagation delay), through the tracker's own models, with
@@ -42,9 +44,12 @@ from ..measurements import measurement_for
 from ..motion import ConstantVelocity
 from .engine import KERNELS, LeastSquaresProblem, SolveResult
 from .factors import motion_rows
+from .flight_models import VerticalOUVelocity
+from .gating import DEFAULT_GATE_PROBABILITY
 
 __all__ = [
     "DEFAULT_REASSOCIATE",
+    "DEFAULT_TAU_VERTICAL_S",
     "MERGE_TOL_S",
     "SmoothedTrack",
     "SmoothingIssue",
@@ -52,6 +57,8 @@ __all__ = [
     "StepScaledMotion",
     "TrackGraph",
     "add_track_graph",
+    "cv_motion",
+    "first_state_prior",
     "segment_q_em",
     "smooth_track",
     "smooth_tracks",
@@ -66,10 +73,22 @@ DEFAULT_Q_SEGMENT_S = 4.0
 DEFAULT_REASSOCIATE = True
 
 
-def default_motion():
+# s: correlation time of the climb rate of the smoother's default flight model (VerticalOUVelocity)
+DEFAULT_TAU_VERTICAL_S = 5.0
+
+
+def cv_motion():
     """CV with 3 m^2/s^3 horizontally and 0.3 vertically: drones hold altitude far better than heading,
-    and height is the axis bearings observe worst (``benchmarks/smoothing.py`` measures the effect)."""
+    and height is the axis bearings observe worst (``benchmarks/smoothing.py`` measures the effect).
+    The default of the RTS baseline and of the fixed-lag smoother."""
     return ConstantVelocity(3.0, q_vertical_mps2=0.3)
+
+
+def default_motion():
+    """The batch smoother's default flight model: CV 3 m^2/s^3 horizontally; vertically the same
+    short-term density 0.3 m^2/s^3 with a climb rate that reverts to level flight with time constant
+    :data:`DEFAULT_TAU_VERTICAL_S` (:class:`~.flight_models.VerticalOUVelocity`, docs/smoothing.md)."""
+    return VerticalOUVelocity(3.0, q_vertical_mps2=0.3, tau_vertical_s=DEFAULT_TAU_VERTICAL_S)
 
 
 @dataclass(frozen=True)
@@ -126,6 +145,9 @@ class SmoothingReport:
     results: dict[Any, SmoothedTrack]
     issues: list[SmoothingIssue] = field(default_factory=list)
     reassociation: dict | None = None
+    #: what smoothing-time gating did (:mod:`.gating`), or None when it was off: ``{"gate_probability",
+    #: "rejected_detections", "resmoothed_tracks", "rejected": {track: [ids]}, "seconds"}``
+    gating: dict | None = None
 
 
 @dataclass
@@ -233,6 +255,13 @@ def add_track_graph(
     vars_ = problem.add_variables(x0)
     P0 = _spd(snaps[0].covariance_array * prior_inflation)
     problem.add_prior(vars_[var_of([snaps[0].t])], snaps[0].state[None], P0[None])
+    own = first_state_prior(motion)
+    if own is not None:
+        # the motion model's own (stationary) prior on the first state, e.g. the climb rate of
+        # VerticalOUVelocity: without it an OU velocity extrapolated back from a diffuse start grows as e^(t/tau)
+        H, m, C = own
+        Wp = np.linalg.inv(np.linalg.cholesky(C))
+        problem.add_linear(vars_[:1], (Wp @ H)[None], (Wp @ m)[None])
     if len(t_s) > 1:
         mo = motion if q_step_scales is None else StepScaledMotion(motion, np.asarray(q_step_scales, float))
         Aa, Ab = motion_rows(mo, np.diff(t_s))
@@ -274,6 +303,33 @@ def add_track_graph(
         issues.append(SmoothingIssue(f"only {n_used} usable detection(s): nothing to smooth, filter rows kept", track))
     snap_vars = vars_[var_of([s.t for s in snaps])]
     return TrackGraph(track, t_s, vars_, list(snaps), snap_vars, n_used, used_sensors, issues)
+
+
+def first_state_prior(motion):
+    """The motion model's own prior on a track's first state, ``(H (m, 6), mean (m,), cov (m, m))``, or None.
+
+    A model whose state is stationary on some components (the OU climb rate of
+    :class:`~.flight_models.VerticalOUVelocity`) says how those components are
+    distributed before any detection: ``H x ~ N(mean, cov)``. It is a property
+    of the configured model, so the process-noise scales (:class:`ScaledMotion`,
+    :class:`StepScaledMotion`, fitted to the data) do not change it. CV has none.
+    """
+    base = motion
+    while isinstance(base, (ScaledMotion, StepScaledMotion)):
+        base = base.motion
+    f = getattr(base, "first_state_prior", None)
+    return None if f is None else f()
+
+
+def _first_state_cov(snaps, motion, prior_inflation: float) -> np.ndarray:
+    """Covariance (6, 6) of all priors on the first state: the inflated first row and the model's own."""
+    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    own = first_state_prior(motion)
+    if own is None:
+        return P0
+    H, _, C = own
+    info = np.linalg.inv(P0) + H.T @ np.linalg.solve(C, H)
+    return _spd(np.linalg.inv(0.5 * (info + info.T)))
 
 
 def _rows(graph: TrackGraph, X: np.ndarray, P: np.ndarray, var_pos: Mapping[int, int]) -> list[TrackState]:
@@ -465,7 +521,7 @@ def segment_q_em(
     Wbar = Ab
     F = np.asarray(motion.transition(dt), dtype=float)[:, :6, :6]
     Qbar = np.asarray(motion.process_noise(dt), dtype=float)[:, :6, :6]
-    P0 = _spd(snaps[0].covariance_array * prior_inflation)
+    P0 = _first_state_cov(snaps, motion, prior_inflation)
     seg = np.floor((graph.t_s[:-1] - graph.t_s[0]) / float(segment_s)).astype(np.int64)
     use = (dt >= min_dt_s).astype(float)
     n_seg = int(seg.max()) + 1
@@ -516,6 +572,9 @@ def log_evidence(problem: LeastSquaresProblem, x: np.ndarray, graph: TrackGraph,
     ld_post = sum(float(np.sum(np.log(np.abs(np.diag(bn.at(i).R()))))) for i in range(bn.size()))
     Q = np.asarray(motion.process_noise(np.diff(graph.t_s)), dtype=float)[:, :6, :6] if len(graph.t_s) > 1 else None
     ld_prior = -0.5 * float(np.linalg.slogdet(prior_cov)[1])
+    own = first_state_prior(motion)
+    if own is not None:  # the normaliser of the model's own first-state prior factor
+        ld_prior -= 0.5 * float(np.linalg.slogdet(own[2])[1])
     if Q is not None:
         ld_prior -= 0.5 * float(np.sum(np.linalg.slogdet(Q + np.eye(6)[None] * 1e-12)[1]))
     return -problem.cost(x) + ld_prior - ld_post
@@ -706,6 +765,7 @@ def smooth_tracks(
     reassociate: bool = DEFAULT_REASSOCIATE,
     reassociation_margin: float | None = None,
     reassociation_passes: int = 4,
+    gate_probability: float | None = DEFAULT_GATE_PROBABILITY,
 ) -> SmoothingReport:
     """Smooth every track of a ``tracks.jsonl`` recording (ENU m, m/s, s).
 
@@ -722,6 +782,11 @@ def smooth_tracks(
     changes (:mod:`.reassociation`). Changed rows list the detection ids they
     now use and ``extra["reassociated"]`` the ``[filter id, smoothed id]``
     pairs; ``SmoothingReport.reassociation`` counts what was done.
+
+    ``gate_probability`` (default 0.999, the tracker's association gate; None: off): after
+    re-association, drop every detection whose leave-one-out normalised innovation
+    against its own smoothed track is outside that chi-square gate and re-smooth the tracks that lost one
+    (:mod:`.gating`); the row's ``extra["gated_out"]`` lists them, ``SmoothingReport.gating`` counts them.
 
     Rows with status ``deleted`` are passed through. Output keeps the input
     row order. ``total_time_limit_s`` bounds the whole run: tracks left when
@@ -749,6 +814,7 @@ def smooth_tracks(
         for i, s in zip(order, res.states):
             out[i] = s
     stats = None
+    cur_rows: dict = {}
     if reassociate:
         from .reassociation import DEFAULT_MARGIN, reassociation_pass
 
@@ -806,4 +872,37 @@ def smooth_tracks(
                     out[i] = s
         stats["reassigned_scans"] = len(scans_changed)
         stats["seconds"] = time.perf_counter() - t_re
-    return SmoothingReport(out, results, issues, stats)
+        cur_rows = rows_by_track
+    gating = None
+    if gate_probability is not None:
+        from .gating import gate_pass
+
+        t_g = time.perf_counter()
+        g_orders = {track: sorted(idx, key=lambda i: rows[i].t) for track, idx in per_track.items()
+                    if track in results}
+        current = {track: [rows[i] for i in o] for track, o in g_orders.items()}
+        current.update(cur_rows)  # the re-associated rows
+        g_rows, rejected = gate_pass(site, det_by_id, current, results, kernel, float(gate_probability))
+        gating = {"gate_probability": float(gate_probability), "rejected_detections": 0, "resmoothed_tracks": [],
+                  "rejected": {}}
+        for track, trows in g_rows.items():
+            prev = results[track]
+            if q_segment_s is not None and isinstance(prev.final_motion, StepScaledMotion):
+                # warm: from the first smoothing's segment scales and solution (same state times)
+                res = _smooth_track_segments(site, trows, det_by_id, default_motion() if motion is None else motion,
+                                             kernel, max_iterations, time_limit_s, prior_inflation,
+                                             float(q_segment_s), warm=(prev.final_motion.scales, prev.state_x))
+            else:
+                res = smooth_track(site, trows, det_by_id, motion, kernel, max_iterations, time_limit_s,
+                                   prior_inflation, q_scales, q_vertical_scales, q_segment_s)
+            if not res.smoothed:
+                issues.append(SmoothingIssue("not smoothed after gating: its first smoothing kept", track))
+                continue
+            results[track] = res
+            gating["resmoothed_tracks"].append(track)
+            gating["rejected_detections"] += len(rejected[track])
+            gating["rejected"][track] = list(rejected[track])
+            for i, s_out in zip(g_orders[track], res.states):
+                out[i] = s_out
+        gating["seconds"] = time.perf_counter() - t_g
+    return SmoothingReport(out, results, issues, stats, gating)
