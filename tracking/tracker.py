@@ -640,7 +640,11 @@ class Tracker:
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0), self._vertical_scale(c))
             self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"], t - c["t_hgt"])
             x6, P6 = self._est.mean_cov(pred)
-            pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, P6)
+            # each track's range beyond the sensor's max_range_m and its sigma along the line
+            # of sight, for the coverage gate and the coverage P_D
+            reach = (range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array, sensor.max_range_m)
+                     if cfg.gate_coverage or cfg.coverage_pd else None)
+            pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, reach)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
             if cfg.coverage_pd and sensor.type != "adsb":
@@ -648,8 +652,7 @@ class Tracker:
                 # within the sensor's range, Phi((max_range - r) / sigma_r) with sigma_r the
                 # track's range sigma along the line of sight: a vague track near or beyond the
                 # coverage edge is an unlikely source of the sensor's reports.
-                excess, sig_r = range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array,
-                                                    sensor.max_range_m)
+                excess, sig_r = reach
                 log_pd = log_pd + log_ndtr(-excess / np.maximum(sig_r, 1e-6))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
@@ -1127,8 +1130,11 @@ class Tracker:
             Ps[..., i, i] += (1.0 - ab**2) * sig**2
             P[sel] = Ps
 
-    def _gate(self, sensor, meas_all, z_all, pred, x6, P6=None):
-        """Gated pairs (track, det), their log-likelihood and NIS, and the coverage mask."""
+    def _gate(self, sensor, meas_all, z_all, pred, x6, reach=None):
+        """Gated pairs (track, det), their log-likelihood and NIS, and the coverage mask.
+
+        ``reach``: ``(excess_m, sigma_r_m)`` of :func:`range_beyond_sensor` for the tracks
+        (None: no coverage gate)."""
         cfg = self.config
         N, M = len(x6), len(z_all)
         meas0 = meas_all.take(np.zeros(1, np.int64)) if getattr(meas_all, "n_rows", 1) > 1 else meas_all
@@ -1146,8 +1152,8 @@ class Tracker:
         # grown vague (azimuth-only sensors) is pulled anywhere by an acoustic false
         # alarm's elevation from far outside the array's reach.
         reachable = np.ones(N, bool)
-        if cfg.gate_coverage and P6 is not None and N:
-            excess, sig_r = range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array, sensor.max_range_m)
+        if cfg.gate_coverage and reach is not None and N:
+            excess, sig_r = reach
             reachable = excess <= np.sqrt(chi2_gate(1, float(cfg.gate_probability))) * sig_r
         if sensor.type == "camera":
             cam = sensor.camera_model()
