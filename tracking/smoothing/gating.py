@@ -6,7 +6,7 @@ re-association (which first moves swapped detections to the right track),
 :func:`gate_pass` scores every detection a smoothed track uses against that
 track's state at the detection time **with the detection itself left out**
 (the same exact leave-one-out removal of its robust-weighted information as
-smoothing-time re-association, :func:`.reassociation.leave_one_out`):
+smoothing-time re-association, :func:`.reassociation.leave_one_out_rows`):
 
 .. math::
     y = z - h(x^-),\qquad S = H P^- H^T + R,\qquad d^2 = y^T S^{-1} y
@@ -40,7 +40,7 @@ from droneshield.core.types import Detection, Site, TrackState
 
 from ..association import chi2_gate
 from ..measurements import measurement_for
-from .engine import robust_weight
+from .reassociation import _states_at, leave_one_out_rows
 
 __all__ = ["DEFAULT_GATE_PROBABILITY", "gate_pass", "leave_one_out_nis"]
 
@@ -56,30 +56,12 @@ def leave_one_out_nis(model, z: np.ndarray, X: np.ndarray, P: np.ndarray, kernel
     m/s). NaN where the leave-one-out state is not defined (``R / w - H P H^T`` not positive definite).
     """
     R = np.broadcast_to(np.asarray(model.R(), float), (len(X), model.dim, model.dim))
-    zh = np.asarray(model.h(X), float)
-    H = np.asarray(model.jacobian(X), float)
-    y = model.residual(z, zh)
-    sig = np.sqrt(np.einsum("nii->ni", R))
-    w = np.maximum(robust_weight(np.linalg.norm(y / sig, axis=1), kernel, None, model.dim), 1e-12)
-    PH = P @ np.swapaxes(H, 1, 2)
-    A = R / w[:, None, None] - H @ PH
-    A = 0.5 * (A + np.swapaxes(A, 1, 2))
-    ok = np.linalg.eigvalsh(A)[:, 0] > 0.0
-    A[~ok] = np.eye(model.dim)
-    G = np.linalg.solve(A, np.concatenate([y[..., None], np.swapaxes(PH, 1, 2)], axis=2))
-    Xl = X - np.einsum("nij,nj->ni", PH, G[:, :, 0])
-    Pl = P + PH @ G[:, :, 1:]
-    Pl = 0.5 * (Pl + np.swapaxes(Pl, 1, 2))
+    Xl, Pl, ok = leave_one_out_rows(model, z, X, P, kernel)
     Hl = np.asarray(model.jacobian(Xl), float)
     S = Hl @ Pl @ np.swapaxes(Hl, 1, 2) + R
     yl = model.residual(z, np.asarray(model.h(Xl), float))
     nis = np.einsum("ni,ni->n", yl, np.linalg.solve(S, yl[..., None])[..., 0])
     return np.where(ok, nis, np.nan)
-
-
-def _state_index(t_states: np.ndarray, t: np.ndarray) -> np.ndarray:
-    k = np.clip(np.searchsorted(t_states, t + 1e-6, side="right") - 1, 0, len(t_states) - 1)
-    return np.where(np.abs(t_states[k] - t) <= 1e-6, k, -1)
 
 
 def gate_pass(site: Site, det_by_id: Mapping[Any, Detection], rows_by_track: Mapping[Any, Sequence[TrackState]],
@@ -109,7 +91,7 @@ def gate_pass(site: Site, det_by_id: Mapping[Any, Detection], rows_by_track: Map
                 model, z = measurement_for(sensors[sid], dets)
             except ValueError:
                 continue
-            k = _state_index(res.state_t, np.array([float(d.t) for d in dets]))
+            k = _states_at(res, np.array([float(d.t) for d in dets]))
             good = k >= 0
             if not np.any(good):
                 continue

@@ -99,6 +99,7 @@ __all__ = [
     "ScanDecision",
     "contested_scans",
     "leave_one_out",
+    "leave_one_out_rows",
     "reassociation_pass",
     "scan_costs",
     "track_evidence",
@@ -187,31 +188,45 @@ def contested_scans(rows_by_track: Mapping[Any, Sequence[TrackState]], det_by_id
     return out
 
 
+def leave_one_out_rows(model, z: np.ndarray, X: np.ndarray, P: np.ndarray, kernel: str = "huber"):
+    """States with each row's own detection removed, vectorised: ``(X_loo (n, 6), P_loo (n, 6, 6), ok (n,))``.
+
+    ``model`` the measurement model of n detections (one row each), ``z`` (n, dim) their values, ``X`` (n, 6)
+    / ``P`` (n, 6, 6) the smoothed means and marginal covariances of the states they were fitted to (ENU m,
+    m/s). The information removed is each detection's robust-weighted one (weight of its whitened residual
+    at ``X``). ``ok`` is False where ``R / w - H P H^T`` is not positive definite (the detection's
+    information exceeds the posterior's); those rows' outputs are meaningless.
+    """
+    R = np.broadcast_to(np.asarray(model.R(), float), (len(X), model.dim, model.dim))
+    zh = np.asarray(model.h(X), float)
+    H = np.asarray(model.jacobian(X), float)
+    y = model.residual(z, zh)
+    sig = np.sqrt(np.einsum("nii->ni", R))
+    w = np.maximum(robust_weight(np.linalg.norm(y / sig, axis=1), kernel, None, model.dim), 1e-12)
+    PH = P @ np.swapaxes(H, 1, 2)  # (n, 6, dim)
+    A = R / w[:, None, None] - H @ PH
+    A = 0.5 * (A + np.swapaxes(A, 1, 2))
+    ok = np.linalg.eigvalsh(A)[:, 0] > 0.0
+    A[~ok] = np.eye(model.dim)
+    G = np.linalg.solve(A, np.concatenate([y[..., None], np.swapaxes(PH, 1, 2)], axis=2))
+    Xl = X - np.einsum("nij,nj->ni", PH, G[:, :, 0])
+    Pl = P + PH @ G[:, :, 1:]
+    return Xl, 0.5 * (Pl + np.swapaxes(Pl, 1, 2)), ok
+
+
 def leave_one_out(model, z, x, P, kernel: str = "huber"):
     """Track state at a scan with its own detection removed: ``(x (6,), P (6, 6))``.
 
     ``model`` a one-row measurement model of the detection, ``z`` (dim,) its value, ``x`` / ``P`` the
-    smoothed mean and marginal covariance of the state it was fitted to (ENU m, m/s). The information
-    removed is the detection's robust-weighted one (weight of its whitened residual at ``x``). Raises
-    ``numpy.linalg.LinAlgError`` when ``R / w - H P H^T`` is not positive definite.
+    smoothed mean and marginal covariance of the state it was fitted to (ENU m, m/s); one row of
+    :func:`leave_one_out_rows`. Raises ``numpy.linalg.LinAlgError`` when ``R / w - H P H^T`` is not
+    positive definite.
     """
-    zh = np.asarray(model.h(x[None]), float)
-    H = np.asarray(model.jacobian(x[None]), float)[0]
-    R = np.asarray(model.R(), float)[0]
-    y = model.residual(np.asarray(z, float)[None], zh)[0]
-    e = float(np.linalg.norm(y / np.sqrt(np.diag(R))))
-    w = float(robust_weight(np.array([e]), kernel, None, model.dim)[0])
-    if w <= 0.0:
-        return x, P
-    A = R / w - H @ P @ H.T
-    A = 0.5 * (A + A.T)
-    if np.min(np.linalg.eigvalsh(A)) <= 0.0:
+    Xl, Pl, ok = leave_one_out_rows(model, np.asarray(z, float)[None], np.asarray(x, float)[None],
+                                    np.asarray(P, float)[None], kernel)
+    if not ok[0]:
         raise np.linalg.LinAlgError("leave-one-out: the detection's information exceeds the posterior's")
-    PH = P @ H.T
-    G = np.linalg.solve(A, np.column_stack([y, PH.T]))
-    x_loo = x - PH @ G[:, 0]
-    P_loo = P + PH @ G[:, 1:]
-    return x_loo, 0.5 * (P_loo + P_loo.T)
+    return Xl[0], Pl[0]
 
 
 def _states_at(res, t: np.ndarray):
@@ -270,21 +285,8 @@ def scan_costs(site: Site, det_by_id: Mapping[Any, Detection], results: Mapping[
             continue
         R = np.broadcast_to(np.asarray(model.R(), float), (N, model.dim, model.dim))
         # leave-one-out: remove each entry's own detection (its robust-weighted information) from its state
-        zh = np.asarray(model.h(X), float)
-        H = np.asarray(model.jacobian(X), float)
-        y = model.residual(z, zh)
-        sig = np.sqrt(np.einsum("nii->ni", R))
-        w = robust_weight(np.linalg.norm(y / sig, axis=1), kernel, None, model.dim)
-        w = np.maximum(w, 1e-12)
-        PH = P @ np.swapaxes(H, 1, 2)  # (N, 6, dim)
-        A = R / w[:, None, None] - H @ PH
-        A = 0.5 * (A + np.swapaxes(A, 1, 2))
-        ok &= np.linalg.eigvalsh(A)[:, 0] > 0.0
-        A[~ok] = np.eye(model.dim)
-        G = np.linalg.solve(A, np.concatenate([y[..., None], np.swapaxes(PH, 1, 2)], axis=2))
-        Xl = X - np.einsum("nij,nj->ni", PH, G[:, :, 0])
-        Pl = P + PH @ G[:, :, 1:]
-        Pl = 0.5 * (Pl + np.swapaxes(Pl, 1, 2))
+        Xl, Pl, ok_loo = leave_one_out_rows(model, z, X, P, kernel)
+        ok &= ok_loo
         # every (track entry a, detection entry b) pair of the same scan
         first = {}
         for e in range(N):
