@@ -1,6 +1,6 @@
 """Track initiation: triangulation, ghost rejection, range-parameterised and single-point starts."""
 import numpy as np
-from _tracking_helpers import by_time, observe, radar, rf, simulate
+from _tracking_helpers import acoustic, by_time, observe, radar, rf, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker
 from droneshield.tracking.initiation import AutoInitiator, single_point, triangulate
@@ -239,3 +239,30 @@ def test_the_s_d_assignment_prefers_three_real_tuples_to_one_ghost_that_blocks_t
     assert AutoInitiator._sd_order(order, member, llr, max_exact=30).tolist() == [1, 2, 3, 0]
     # Above max_exact the group keeps the greedy order.
     assert AutoInitiator._sd_order(order, member, llr, max_exact=3).tolist() == [0, 1, 2, 3]
+
+
+def test_a_tuple_whose_height_one_false_elevation_set_is_not_born():
+    # Two azimuth-only direction finders and an acoustic array. The array's report lies on
+    # the target's azimuth (so it joins the pair's intersection), but at the elevation of a
+    # point 1.1 km up: a false alarm. The height it sets is outside the birth density
+    # (height_prior_m 60 +- height_sigma_m 150), and no track starts from it; the array's
+    # report of the target itself (its true elevation) starts one at the target.
+    site = Site(sensors=(rf("a", (0.0, 0.0, 2.0)), rf("b", (1500.0, 0.0, 2.0)), acoustic("c", (700.0, 300.0, 2.0))))
+    target = np.array([400.0, 1200.0, 60.0])
+
+    def az_el(sid, p):
+        d = p - np.asarray(site.sensor(sid).position, float)
+        return float(np.degrees(np.arctan2(d[0], d[1])) % 360.0), float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+
+    def born_with(el_point):
+        init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+        dets = [Detection(t=0.0, sensor=sid, id=sid, az_deg=az_el(sid, target)[0]) for sid in ("a", "b")]
+        az_c, el_c = az_el("c", el_point)
+        dets.append(Detection(t=0.0, sensor="c", id="c", az_deg=az_c, el_deg=el_c))
+        return init.propose(0.0, dets), init.stats
+
+    born, stats = born_with(target + np.array([0.0, 0.0, 1040.0]))
+    assert born == [] and stats["implausible_height"] >= 1
+    born, stats = born_with(target)
+    assert len(born) == 1 and stats["implausible_height"] == 0
+    assert np.linalg.norm(born[0].x[:3] - target) < 1.0

@@ -30,7 +30,9 @@ import json
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Tuple
+
+from droneshield.core.types import SENSOR_TYPES
 
 __all__ = [
     "DEFAULT_CONFIRM",
@@ -87,6 +89,11 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     "tentative_max_coast_s": 3.0,
     # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped.
     "max_position_sigma_m": 80.0,
+    # A track of passive sensors only is dropped when one sensor of a shared_visibility type
+    # (RF) that covers it has missed it in a run whose probability under the track,
+    # prod(1 - P_D x P(inside range)), is below this (6 misses at P_D 0.9; 0 disables):
+    # the bearings that keep it alive meet where no target is (Tracker._unseen).
+    "miss_run_prob": 1e-6,
 }
 
 DEFAULT_INIT: Mapping[str, Any] = {
@@ -98,6 +105,10 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # Largest target speed (m/s): sets the time-misalignment allowance of asynchronous bearings.
     "max_speed_mps": 40.0,
     # Prior on height above the site (m) for azimuth-only triangulation (height unobservable).
+    # It is also the birth density's height: a triangulation whose height an elevation set more
+    # than the consistency_probability quantile (3.3 sigma of prior and estimate together,
+    # about 550 m at the defaults) from it is not started (an acoustic false alarm on the
+    # azimuths' intersection); raise height_sigma_m where drones fly higher.
     "height_prior_m": 60.0,
     "height_sigma_m": 150.0,
     # Tracks seen only by azimuth-only sensors: their height (and vertical velocity) revert
@@ -254,6 +265,7 @@ class TrackerConfig:
     spatial_gate: bool = True
     gate_coverage: bool = True
     coverage_pd: bool = True
+    shared_visibility: Tuple[str, ...] = ("rf",)
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
@@ -286,6 +298,12 @@ class TrackerConfig:
             problems.append("confirm.false_track_prob and missed_track_prob must be in (0, 1)")
         if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
+        known_types = set(SENSOR_TYPES)
+        sv = self.shared_visibility
+        if isinstance(sv, str) or not all(isinstance(x, str) and x in known_types for x in (sv or ())):
+            problems.append(f"shared_visibility must be a list of sensor types among {sorted(known_types)}, got {sv!r}")
+        else:
+            object.__setattr__(self, "shared_visibility", tuple(sv or ()))
         if self.report_coasting not in (True, False, "range"):
             problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
         if self.init["gated_birth"] not in ("never", "resolved"):
@@ -323,7 +341,9 @@ class TrackerConfig:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, (str, int, float, bool, dict, type(None))) and not isinstance(v, Mapping):
+            if isinstance(v, (tuple, list)):
+                v = list(v)
+            elif not isinstance(v, (str, int, float, bool, dict, type(None))) and not isinstance(v, Mapping):
                 v = type(v).__name__
             out[f.name] = dict(v) if isinstance(v, Mapping) else v
         return out

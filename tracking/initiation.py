@@ -326,7 +326,7 @@ class AutoInitiator:
         self.clutter_density = dict(clutter_density or {})
         self.pending = _Pending()
         self._next_group = 0
-        self.stats = {"triangulated": 0, "single_point": 0, "rp_groups": 0, "rejected_tuples": 0, "pending_overflow": 0}
+        self.stats = {"triangulated": 0, "single_point": 0, "rp_groups": 0, "rejected_tuples": 0, "implausible_height": 0, "pending_overflow": 0}
         if site is not None:
             self.bind(site, clutter_density)
 
@@ -539,7 +539,10 @@ class AutoInitiator:
                 has_el = np.isfinite(allb.el[j])
                 v_el = np.where(has_el, allb.sig_el[j] ** 2 + extra, 1.0)
                 r_el = np.where(has_el, allb.el[j] - el_pred, 0.0)
-                # An azimuth-only candidate height is a prior guess: do not test elevation against it.
+                # An azimuth-only candidate height is a prior guess: do not test elevation against
+                # it (testing it against the prior's spread, (cos^2(el) height_sigma_m / r)^2,
+                # measured: passive seeds 6 / 19 GOSPA 30.73 / 28.96 -> 32.30 / 29.16 m, no seed
+                # better; the implausible heights are rejected after triangulation instead).
                 test_el = has_el & (wsum > 0)
                 r2 = r2 + np.where(test_el, r_el**2 / v_el, 0.0)
                 ll = ll + np.where(test_el, -0.5 * r_el**2 / v_el - 0.5 * np.log(_TWO_PI * v_el), 0.0)
@@ -586,6 +589,16 @@ class AutoInitiator:
                 continue
             if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))) or (dof > 0 and cost > chi2.ppf(p["consistency_probability"], dof)):
                 self.stats["rejected_tuples"] += 1
+                continue
+            if has_el and (x[2] - p["height_prior_m"]) ** 2 / (p["height_sigma_m"] ** 2 + P[2, 2]) > gate1:
+                # A height the birth density (height_prior_m +- height_sigma_m) does not
+                # allow: one elevation set it, typically an acoustic false alarm on the
+                # azimuths' intersection (a 40 deg elevation 1.3 km out puts it at 1.1 km).
+                # Tested apart from the consistency test: as one more pseudo-measurement
+                # there, the prior adds a degree of freedom that almost every tuple meets
+                # and so loosens the test of the measurements.
+                self.stats["rejected_tuples"] += 1
+                self.stats["implausible_height"] += 1
                 continue
             if not self._within_reach(x, P, allb.sensor[idx]):
                 self.stats["rejected_tuples"] += 1

@@ -264,6 +264,9 @@ class Tracker:
         self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
         self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
         self._localising_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type in _LOCALISING)
+        # Sensors of each type whose visibility of a target is the target's (config.shared_visibility).
+        self._type_bits = {typ: sum(1 << i for i, s in enumerate(site.sensors) if s.type == typ)
+                           for typ in {s.type for s in site.sensors}}
         # Sensors whose reports carry height information (elevation, range or position).
         self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
                                 if s.type in ("radar", "adsb", "camera") or s.measures_elevation)
@@ -312,7 +315,7 @@ class Tracker:
             {"detections": 0, "accepted": 0, "scans": 0, "out_of_sequence": 0, "replays": 0, "replayed_scans": 0,
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "rp_merged": 0, "rp_duplicates": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
-             "deleted_vague": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
+             "deleted_vague": 0, "deleted_unseen": 0, "dropped_unseen": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
              "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
 
@@ -334,6 +337,7 @@ class Tracker:
             llr_max=np.zeros(0), hist=np.zeros(0, np.uint64), n_opp=np.zeros(0, np.int64),
             misses=np.zeros(0, np.int64), group=np.zeros(0, np.int64), born=np.zeros(0), t_hit=np.zeros(0),
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
+            mrun=np.zeros((0, self._n_sensors)),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
             p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
             t_hgt=np.zeros(0), log_qv=np.zeros(0), dz_sum=np.zeros(0), dz_var=np.zeros(0),
@@ -647,13 +651,15 @@ class Tracker:
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, reach)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
+            log_cover = np.zeros(N)
             if cfg.coverage_pd and sensor.type != "adsb":
                 # P_D of a track = the sensor's P_D x the probability that the target lies
                 # within the sensor's range, Phi((max_range - r) / sigma_r) with sigma_r the
                 # track's range sigma along the line of sight: a vague track near or beyond the
                 # coverage edge is an unlikely source of the sensor's reports.
                 excess, sig_r = reach
-                log_pd = log_pd + log_ndtr(-excess / np.maximum(sig_r, 1e-6))
+                log_cover = log_ndtr(-excess / np.maximum(sig_r, 1e-6))
+                log_pd = log_pd + log_cover
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
             sel = normal[pt]
@@ -713,11 +719,20 @@ class Tracker:
             shadowed[pt[used_det[pdet]]] = True
             shadowed &= c["group"] >= 0
             # Only a sensor that has detected a track before can miss it: a sensor that
-            # cannot see this target at all (no RF link, out of its field of view in
-            # practice) says nothing about it.
+            # cannot see this target at all (out of its field of view in practice, a
+            # different ambient noise) says nothing about it. For the types in
+            # config.shared_visibility the visibility is the target's: an RF emitter that
+            # one direction finder hears is heard by every one in range, so a track any
+            # of them has detected can be missed by all (a triangulation ghost of two
+            # sensors' bearings is then missed by the third at its rate).
             si = self._sensor_index[sensor.id]
             bit = np.uint64(1 << si)
             seen = (c["smask"] & bit) != 0
+            if sensor.type in cfg.shared_visibility:
+                # (only tracks that no range-measuring sensor has detected: those are located
+                # by their radar / ADS-B reports, whatever bearings of neighbours they took)
+                passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
+                seen |= passive_only & ((c["smask"] & np.uint64(self._type_bits[sensor.type])) != 0)
             opp = ((covered & ~shadowed) & seen) | hit
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
@@ -728,6 +743,9 @@ class Tracker:
             c["hist"][idx], c["n_opp"][idx], _ = record_opportunity(
                 c["hist"][idx], c["n_opp"][idx], c["misses"][idx], hit[idx], rules.n)
             c["smiss"][idx, si] = np.where(hit[idx], 0, c["smiss"][idx, si] + 1)
+            # Log-probability, under the track, of this sensor's current run of misses: each
+            # miss has probability 1 - P_D x P(inside the sensor's range) (delete.miss_run_prob).
+            c["mrun"][idx, si] = np.where(hit[idx], 0.0, c["mrun"][idx, si] + np.log1p(-pd * np.exp(log_cover[idx])))
             c["llr"][idx] += np.where(hit[idx], hit_gain[idx], np.log(1.0 - pd))
             c["llr_max"] = np.maximum(c["llr_max"], c["llr"])
             c["t"][updated] = t
@@ -1485,6 +1503,7 @@ class Tracker:
                       ("t_hgt", np.maximum), ("n_loc", np.maximum), ("var0", np.maximum)):
             fn.at(c[k], dst, c[k][src])
         np.minimum.at(c["smiss"], dst, c["smiss"][src])
+        np.maximum.at(c["mrun"], dst, c["mrun"][src])
         c["llr_max"][heads] = np.maximum(c["llr_max"][heads], c["llr"][heads])
         c["status"][src] = DELETED
         self.stats["rp_merged"] += len(src)
@@ -1522,9 +1541,13 @@ class Tracker:
         drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, drops)
         drop |= (c["status"] == TENTATIVE) & (outside | (tent_vague & (c["group"] < 0)))
         conf = c["status"] == CONFIRMED
-        kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside | vague)
+        unseen = self._unseen(c)
+        drop |= (c["status"] == TENTATIVE) & (c["group"] < 0) & unseen
+        kill = conf & (rules.deletes_confirmed(c["misses"], dt, c["llr"], c["llr_max"]) | outside | vague | unseen)
+        self.stats["dropped_unseen"] += int(np.sum(drop & unseen & (c["status"] == TENTATIVE)))
         if kill.any():
             k = np.flatnonzero(kill)
+            self.stats["deleted_unseen"] += int(np.sum(unseen[k]))
             self.stats["deleted_misses"] += int(np.sum(c["misses"][k] >= rules.max_misses))
             self.stats["deleted_coast"] += int(np.sum(dt[k] > rules.max_coast_s))
             self.stats["deleted_score"] += int(np.sum((c["llr"][k] < c["llr_max"][k] - rules.llr_drop) | (c["llr"][k] < rules.llr_floor)))
@@ -1555,6 +1578,32 @@ class Tracker:
                 self._emit.extend(self._snapshots(cols, cst, None))
         self._coasted = None
         self._remove(drop | kill | (c["status"] == DELETED), kill | (drop & conf), t, emit)
+
+    def _unseen(self, c) -> np.ndarray:
+        """Bool per track: a sensor that would see it has missed it too long for it to be there.
+
+        For the sensor types of ``config.shared_visibility`` (RF: a drone's link is heard by
+        every direction finder in range) a track that one sensor of the type has detected
+        is a target every sensor of the type covering it detects with its P_D. A run of
+        misses of one of them whose probability under the track (the product of
+        ``1 - P_D x P(inside its range)``, ``mrun``) falls below
+        ``delete.miss_run_prob`` rejects the track: the bearings of the other sensors that
+        keep it alive meet at a point where no target is (a triangulation ghost of other
+        targets' bearings). Only for tracks no range-measuring sensor has detected (a
+        radar or ADS-B report locates a track whatever the bearings say) and outside
+        range-parameterised groups, whose members share their one sensor's bearings.
+        """
+        p = float(self.config.delete["miss_run_prob"])
+        n = len(c["id"])
+        if p <= 0.0 or not n or not self.config.shared_visibility:
+            return np.zeros(n, bool)
+        cols = [i for i, s in enumerate(self.site.sensors) if s.type in self.config.shared_visibility]
+        if not cols:
+            return np.zeros(n, bool)
+        bits = np.uint64(sum(1 << i for i in cols))
+        passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
+        typed = (c["smask"] & bits) != 0
+        return passive_only & typed & (c["group"] < 0) & (c["mrun"][:, cols].min(axis=1) < np.log(p))
 
     def _localised(self, c) -> np.ndarray:
         """Bool per track: its detections fix a point, not just a direction.
@@ -1708,6 +1757,7 @@ class Tracker:
             t_hit=np.array([b.t for b in born], float),
             smask=np.array([self._sensor_bits(b.detections) for b in born], np.uint64),
             smiss=np.zeros((k, self._n_sensors), np.int64),
+            mrun=np.zeros((k, self._n_sensors)),
             n_loc=np.array([sum(self._sensors[d.sensor].type in _LOCALISING for d in b.detections) for b in born], np.int64),
             rmask=np.zeros(k, np.uint64),
             var0=_horizontal_var_max(P6),
