@@ -266,3 +266,40 @@ def test_a_tuple_whose_height_one_false_elevation_set_is_not_born():
     born, stats = born_with(target)
     assert len(born) == 1 and stats["implausible_height"] == 0
     assert np.linalg.norm(born[0].x[:3] - target) < 1.0
+
+
+def test_a_target_just_inside_a_sensors_range_whose_intersection_falls_beyond_it_is_born():
+    # a and b lie nearly on the extension of each other's line of sight to the target (their
+    # pair crosses at < 2 deg and is not used); c sees it 2,450 m away, inside its 2,500 m
+    # range, at a 20 deg crossing with a's and b's lines. a's and b's bearings 1.5 sigma off
+    # put both intersections with c's line beyond c's range: the pair is kept within the range
+    # plus 3.3 sigmas of the intersection along the lines, and the target is born.
+    T = np.array([2300.0, 100.0, 60.0])
+    u = (T[:2]) / np.linalg.norm(T[:2])
+    phi = np.arctan2(u[1], u[0]) + np.radians(20.0)
+    c_pos = (T[0] - 2450.0 * np.cos(phi), T[1] - 2450.0 * np.sin(phi), 3.0)
+    b_pos = (300.0 * u[0], 300.0 * u[1] + 5.0, 3.0)
+    site = Site(sensors=(rf("a", (0.0, 0.0, 3.0), max_range_m=3000.0), rf("b", b_pos, max_range_m=3000.0),
+                         rf("c", c_pos, max_range_m=2500.0)))
+
+    def az(sid):
+        d = T - np.asarray(site.sensor(sid).position, float)
+        return float(np.degrees(np.arctan2(d[0], d[1])) % 360.0)
+
+    off = {"a": -1.5, "b": -1.5, "c": 0.0}
+    dets = [Detection(t=0.0, sensor=s, id=s, az_deg=az(s) + off[s]) for s in ("a", "b", "c")]
+
+    def range_from_c_of_intersection(sid):
+        s0, s1 = np.asarray(site.sensor(sid).position)[:2], np.asarray(c_pos)[:2]
+        a0, a1 = np.radians(az(sid) + off[sid]), np.radians(az("c"))
+        d0, d1 = np.array([np.sin(a0), np.cos(a0)]), np.array([np.sin(a1), np.cos(a1)])
+        r = np.linalg.solve(np.column_stack([d0, -d1]), s1 - s0)
+        return r[1]
+
+    # the premise: both usable pairs intersect beyond c's range
+    assert range_from_c_of_intersection("a") > 2500.0 and range_from_c_of_intersection("b") > 2500.0
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    born = init.propose(0.0, dets)
+    assert len(born) == 1 and len(born[0].sensors) == 3
+    e = born[0].x[:2] - T[:2]
+    assert e @ np.linalg.solve(born[0].P[:2, :2], e) <= chi2.ppf(0.999, 2)

@@ -449,7 +449,22 @@ class AutoInitiator:
             ra = (d[:, 0] * ub[:, 1] - d[:, 1] * ub[:, 0]) / cross_ab
             rb = (d[:, 0] * ua[:, 1] - d[:, 1] * ua[:, 0]) / cross_ab
         good = (np.abs(cross_ab) > np.sin(np.radians(2.0))) & (ra > 1.0) & (rb > 1.0)
-        good &= (ra <= self._maxr[allb.sensor[ia]]) & (rb <= self._maxr[allb.sensor[ib]])
+        # Each sensor reports only targets within its max_range_m, but the intersection of two
+        # azimuths is uncertain along the lines: a target just inside a sensor's range can
+        # intersect beyond it (passive seed 9: a drone 2.5 km out, nearly on the extension of
+        # the rf1-rf2 baseline, whose rf1-rf3 intersection fell 24 m beyond rf3's range; with
+        # its true pair cut, rf3's bearing of a nearer drone made a ghost that held its
+        # bearings for 50 s). An azimuth-only pair is kept within the range plus the
+        # consistency quantile of that spread (the largest cross-range sigma over the sine of
+        # the crossing angle); the tuple's refined point is tested against the members'
+        # reach again after triangulation (_within_reach). A pair with an elevation keeps the
+        # hard cut: its height is the elevation's, and a false alarm's elevation moves the
+        # point out of the other sensors' coverage, lowering the support a tuple needs.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sig_line = np.maximum(ra * allb.sig_az[ia], rb * allb.sig_az[ib]) / np.abs(cross_ab)
+        k_reach = float(np.sqrt(chi2.ppf(p["consistency_probability"], 1)))
+        relax = np.where(~np.isfinite(allb.el[ia]) & ~np.isfinite(allb.el[ib]), k_reach * sig_line, 0.0)
+        good &= (ra <= self._maxr[allb.sensor[ia]] + relax) & (rb <= self._maxr[allb.sensor[ib]] + relax)
         ia, ib, ra, rb, sa, sb, ua, cross_ab = ia[good], ib[good], ra[good], rb[good], sa[good], sb[good], ua[good], cross_ab[good]
         if len(ia) == 0:
             return used_new, used_old, []
