@@ -64,8 +64,11 @@ def test_range_parameterised_init_converges_when_second_sensor_sees_it():
         e = np.asarray(s.position) - truth
         return e @ np.linalg.solve(s.covariance_array[:3, :3], e) <= chi2.ppf(0.999, 3)
 
-    for init, merge in (({"rp_merge_overlap": 0.0}, False), ({}, True),
-                        ({"rp_merge_overlap": 0.0, "rp_merge_probability": 0.99}, True)):
+    # (rp_merge_located, default on, merges members both sensors have hit once the merged
+    # posterior is located, however little they overlap)
+    off = {"rp_merge_overlap": 0.0, "rp_merge_located": False}
+    for init, merge in ((off, False), ({}, True), ({"rp_merge_overlap": 0.0}, True),
+                        ({**off, "rp_merge_probability": 0.99}, True)):
         tracker = Tracker(site, init=init)
         mid = None
         for batch in by_time(dets):
@@ -303,3 +306,31 @@ def test_a_target_just_inside_a_sensors_range_whose_intersection_falls_beyond_it
     assert len(born) == 1 and len(born[0].sensors) == 3
     e = born[0].x[:2] - T[:2]
     assert e @ np.linalg.solve(born[0].P[:2, :2], e) <= chi2.ppf(0.999, 2)
+
+
+def test_range_hypotheses_that_three_sensors_located_are_merged_and_confirm():
+    # a sees a drone 1.3 km out alone for 5 s (a group of range hypotheses along its ray);
+    # then b and c see it too. Two members converge 40-60 m apart, each located by all three
+    # sensors' bearings but not overlapping enough for the Bhattacharyya merge, and their
+    # score gap stays under rp_prune_llr: without rp_merge_located the drone waits up to
+    # 25 s for a confirmed track; with it (default) the members merge and confirm within 5 s
+    # of the other sensors' first bearings, at the drone.
+    site = Site(sensors=(rf("a", (0, 0, 3), sigma=1.5, pd=0.9), rf("b", (600, 0, 3), sigma=1.5, pd=0.9),
+                         rf("c", (300, 520, 3), sigma=1.5, pd=0.9)))
+    p0, v = np.array([-900.0, -1000.0, 50.0]), np.array([8.0, 10.0, 0.0])
+    late = 0
+    for seed in (0, 1, 6):
+        dets = simulate(site, [(tuple(p0), tuple(v))], 30.0, period_s=0.5, seed=seed, start={"b": 5.0, "c": 5.0})
+        first = {}
+        for merge in (True, False):
+            tr = Tracker(site, init={"rp_merge_located": merge})
+            for batch in by_time(dets):
+                for s in tr.process(batch):
+                    if s.status == "confirmed" and merge not in first:
+                        first[merge] = s
+        on, off = first[True], first[False]
+        assert on.t <= 10.0
+        e = np.asarray(on.position)[:2] - (p0 + v * on.t)[:2]
+        assert e @ np.linalg.solve(on.covariance_array[:2, :2], e) <= chi2.ppf(0.999, 2)
+        late += off.t > 12.0
+    assert late >= 2

@@ -643,14 +643,15 @@ def test_range_hypotheses_that_converge_on_one_point_resolve_their_group_when_me
         assert (tracker.stats["rp_merged"] >= 1) == ("rp_merge_overlap" not in init), init
 
 
-def _group_of_two(x_a, x_b, P, llr_a, llr_b, ordinary=None):
+def _group_of_two(x_a, x_b, P, llr_a, llr_b, ordinary=None, **init):
     """A tracker holding one range-parameterised group of two members (and optionally an
-    ordinary track at ``ordinary``), both members updated at t = 1 s and seen by two sensors."""
+    ordinary track at ``ordinary``), both members updated at t = 1 s and seen by two sensors
+    (the site's two: both members are located, see init.rp_merge_located)."""
     from _tracking_helpers import rf
     from droneshield.tracking.initiation import NewTrack
 
     site = Site(sensors=(rf("a", (0, 0, 0)), rf("b", (1000, 0, 0))))
-    tracker = Tracker(site)
+    tracker = Tracker(site, init=init)
     det = Detection(t=1.0, sensor="a", id=0, az_deg=45.0)
     born = [NewTrack(1.0, np.asarray(x, float), P.copy(), (det,), group=0) for x in (x_a, x_b)]
     if ordinary is not None:
@@ -668,13 +669,16 @@ def test_overlapping_range_hypotheses_merge_by_moment_matching():
     # coefficient is exp(-d^T P^-1 d / 8), so at 0.5 sigma (BC 0.97 >= 0.9) they merge
     # into N(w_a x_a + w_b x_b, P + w_a w_b d d^T), weights from the scores
     # (w ~ exp(llr)), with the score of their union ln((e^a + e^b) / 2); at 2 sigma
-    # (BC 0.61) they are two hypotheses and both stay.
+    # (BC 0.61) they are two hypotheses and both stay -- unless (init.rp_merge_located,
+    # default) both are located by the site's sensors and the merged posterior is located
+    # too (horizontal sigma sqrt(40^2 + w_a w_b 80^2) = 53 m <= 80 m): then they merge the
+    # same way; at 4 sigma (81 m) they do not.
     P = np.diag([40.0**2, 40.0**2, 30.0**2, 5.0**2, 5.0**2, 2.0**2])
     x_a = np.array([500.0, 500.0, 60.0, 3.0, 0.0, 0.0])
     u = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    for k_sigma, merged in ((0.5, True), (2.0, False)):
+    for k_sigma, located, merged in ((0.5, False, True), (2.0, False, False), (2.0, True, True), (4.0, True, False)):
         x_b = x_a + np.r_[k_sigma * 40.0 * u, 0.0, 0.0, 0.0]
-        tracker = _group_of_two(x_a, x_b, P, 12.0, 11.0)
+        tracker = _group_of_two(x_a, x_b, P, 12.0, 11.0, rp_merge_located=located)
         tracker._prune_groups()
         c = tracker._cols
         alive = np.flatnonzero(c["status"] != DELETED)

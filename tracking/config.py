@@ -175,6 +175,10 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # ... or merged into it by moment matching (score-weighted) when the two 6-D posteriors
     # overlap: Bhattacharyya coefficient at least this (1: identical; 0: off).
     "rp_merge_overlap": 0.9,
+    # ... and members that bearings of min_sensors distinct passive sensors have all hit
+    # (the range is observed) are merged when the merged posterior is located (horizontal
+    # sigma within the confirmation bound), however little they overlap.
+    "rp_merge_located": True,
     # The last hypothesis of a group is dropped, not released, when an ordinary track's
     # gate (gate_probability, 3-D positions) holds it: a second track of that target.
     "rp_duplicate_gate": True,

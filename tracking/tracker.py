@@ -1473,6 +1473,26 @@ class Tracker:
         ld_m, ld_i, ld_j = (np.linalg.slogdet(A)[1] for A in (Pm, P6[i], P6[j]))
         bc = np.exp(-(m2 / 8.0 + 0.5 * (ld_m - 0.5 * (ld_i + ld_j))))
         ok = bc >= float(self.config.init["rp_merge_overlap"])
+        if self.config.init["rp_merge_located"]:
+            # Members that the bearings of init.min_sensors distinct passive sensors have
+            # located (every one of them has hit both) no longer stand for different ranges:
+            # the range is observed, and what keeps two of them apart is where their
+            # linearisations and priors left them (passive seed 16: two members 40-60 m apart,
+            # both at sigma 50-60 m, score gap 4.4 for 20 s, the drone unconfirmed). They are
+            # merged when the merged posterior is itself located (horizontal sigma within the
+            # confirmation bound): moment matching keeps their spread in the covariance.
+            need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 2)
+            npass = np.bitwise_count(c["smask"][cand] & np.uint64(self._passive_bits))
+            loc = (npass[i] >= need) & (npass[j] >= need) & ~ok
+            if loc.any():
+                wi = 1.0 / (1.0 + np.exp(np.clip(c["llr"][cand[j]] - c["llr"][cand[i]], -700, 700)))
+                xbar = wi[:, None] * x6[i] + (1.0 - wi)[:, None] * x6[j]
+                di, dj = x6[i] - xbar, x6[j] - xbar
+                Pmix = (wi[:, None, None] * (P6[i] + di[:, :, None] * di[:, None, :])
+                        + (1.0 - wi)[:, None, None] * (P6[j] + dj[:, :, None] * dj[:, None, :]))
+                sig_c = self.config.confirm["max_position_sigma_m"]
+                sig_c = float(self.rules.max_position_sigma_m if sig_c is None else sig_c)
+                ok |= loc & (_horizontal_var_max(Pmix) <= sig_c**2)
         if not ok.any():
             return
         src, dst = cand[i[ok]], cand[j[ok]]
