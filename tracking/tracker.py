@@ -299,6 +299,15 @@ class Tracker:
         except (TypeError, ValueError):
             self._initiator_takes_held = False
         self.rules = ScoreRules.from_config(cfg.confirm, cfg.delete)
+        # Distinct passive sensors whose bearings locate a track (init.min_sensors, fewer
+        # when the site has fewer, never one), and the horizontal sigma (m) below which its
+        # covariance locates it (confirm.max_position_sigma_m, else the deletion bound).
+        self._passive_need = max(min(int(cfg.init["min_sensors"]), self._n_passive), 2)
+        sig_c = cfg.confirm["max_position_sigma_m"]
+        self._confirm_sigma_m = float(self.rules.max_position_sigma_m if sig_c is None else sig_c)
+        # Sensors of the shared_visibility types, whose runs of misses can reject a track (_unseen).
+        self._shared_idx = np.array([i for i, s in enumerate(site.sensors) if s.type in cfg.shared_visibility], np.int64)
+        self._shared_bits = np.uint64(sum(1 << int(i) for i in self._shared_idx))
         self._cols = self._empty_columns()
         self._next_id = 0
         self._now = -math.inf  # newest scan time processed
@@ -1481,18 +1490,15 @@ class Tracker:
             # both at sigma 50-60 m, score gap 4.4 for 20 s, the drone unconfirmed). They are
             # merged when the merged posterior is itself located (horizontal sigma within the
             # confirmation bound): moment matching keeps their spread in the covariance.
-            need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 2)
             npass = np.bitwise_count(c["smask"][cand] & np.uint64(self._passive_bits))
-            loc = (npass[i] >= need) & (npass[j] >= need) & ~ok
+            loc = (npass[i] >= self._passive_need) & (npass[j] >= self._passive_need) & ~ok
             if loc.any():
                 wi = 1.0 / (1.0 + np.exp(np.clip(c["llr"][cand[j]] - c["llr"][cand[i]], -700, 700)))
                 xbar = wi[:, None] * x6[i] + (1.0 - wi)[:, None] * x6[j]
                 di, dj = x6[i] - xbar, x6[j] - xbar
                 Pmix = (wi[:, None, None] * (P6[i] + di[:, :, None] * di[:, None, :])
                         + (1.0 - wi)[:, None, None] * (P6[j] + dj[:, :, None] * dj[:, None, :]))
-                sig_c = self.config.confirm["max_position_sigma_m"]
-                sig_c = float(self.rules.max_position_sigma_m if sig_c is None else sig_c)
-                ok |= loc & (_horizontal_var_max(Pmix) <= sig_c**2)
+                ok |= loc & (_horizontal_var_max(Pmix) <= self._confirm_sigma_m**2)
         if not ok.any():
             return
         src, dst = cand[i[ok]], cand[j[ok]]
@@ -1541,8 +1547,7 @@ class Tracker:
         tent = (c["status"] == TENTATIVE) & (c["group"] < 0) & ~outside
         exists = rules.confirms(c["hist"], c["llr"])
         by_cov = bool(self.config.confirm["require_covariance"])
-        sig_c = self.config.confirm["max_position_sigma_m"]
-        unlocated = lam_max > (rules.max_position_sigma_m if sig_c is None else float(sig_c)) ** 2
+        unlocated = lam_max > self._confirm_sigma_m**2
         newly = tent & exists & self._localised(c) & (~unlocated if by_cov else True)
         c["status"][newly] = CONFIRMED
         self.stats["tracks_confirmed"] += int(newly.sum())
@@ -1615,15 +1620,11 @@ class Tracker:
         """
         p = float(self.config.delete["miss_run_prob"])
         n = len(c["id"])
-        if p <= 0.0 or not n or not self.config.shared_visibility:
+        if p <= 0.0 or not n or not len(self._shared_idx):
             return np.zeros(n, bool)
-        cols = [i for i, s in enumerate(self.site.sensors) if s.type in self.config.shared_visibility]
-        if not cols:
-            return np.zeros(n, bool)
-        bits = np.uint64(sum(1 << i for i in cols))
         passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
-        typed = (c["smask"] & bits) != 0
-        return passive_only & typed & (c["group"] < 0) & (c["mrun"][:, cols].min(axis=1) < np.log(p))
+        typed = (c["smask"] & self._shared_bits) != 0
+        return passive_only & typed & (c["group"] < 0) & (c["mrun"][:, self._shared_idx].min(axis=1) < np.log(p))
 
     def _localised(self, c) -> np.ndarray:
         """Bool per track: its detections fix a point, not just a direction.
@@ -1642,8 +1643,7 @@ class Tracker:
         if not self.config.confirm["require_localised"]:
             return np.ones(len(c["id"]), bool)
         passive = np.bitwise_count(c["smask"] & np.uint64(self._passive_bits)).astype(np.int64)
-        need = max(min(int(self.config.init["min_sensors"]), self._n_passive), 2)
-        located = (c["n_loc"] >= 2) | (passive >= need)
+        located = (c["n_loc"] >= 2) | (passive >= self._passive_need)
         # Where a radar has scanned the track, it must have detected it: every drone
         # reflects, so bearings intersecting in radar coverage with no radar report
         # there (P = (1 - P_D)^k for a real target) are a ghost intersection.
