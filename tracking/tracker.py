@@ -660,15 +660,13 @@ class Tracker:
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, reach)
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
-            log_cover = np.zeros(N)
             if cfg.coverage_pd and sensor.type != "adsb":
                 # P_D of a track = the sensor's P_D x the probability that the target lies
                 # within the sensor's range, Phi((max_range - r) / sigma_r) with sigma_r the
                 # track's range sigma along the line of sight: a vague track near or beyond the
                 # coverage edge is an unlikely source of the sensor's reports.
                 excess, sig_r = reach
-                log_cover = log_ndtr(-excess / np.maximum(sig_r, 1e-6))
-                log_pd = log_pd + log_cover
+                log_pd = log_pd + log_ndtr(-excess / np.maximum(sig_r, 1e-6))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
             sel = normal[pt]
@@ -753,8 +751,9 @@ class Tracker:
                 c["hist"][idx], c["n_opp"][idx], c["misses"][idx], hit[idx], rules.n)
             c["smiss"][idx, si] = np.where(hit[idx], 0, c["smiss"][idx, si] + 1)
             # Log-probability, under the track, of this sensor's current run of misses: each
-            # miss has probability 1 - P_D x P(inside the sensor's range) (delete.miss_run_prob).
-            c["mrun"][idx, si] = np.where(hit[idx], 0.0, c["mrun"][idx, si] + np.log1p(-pd * np.exp(log_cover[idx])))
+            # miss has probability 1 - P_D x P(inside the sensor's range), the association's
+            # P_D (delete.miss_run_prob).
+            c["mrun"][idx, si] = np.where(hit[idx], 0.0, c["mrun"][idx, si] + np.log1p(-np.exp(log_pd[idx])))
             c["llr"][idx] += np.where(hit[idx], hit_gain[idx], np.log(1.0 - pd))
             c["llr_max"] = np.maximum(c["llr_max"], c["llr"])
             c["t"][updated] = t
