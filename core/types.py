@@ -56,6 +56,13 @@ class Sensor:
     ``sigma_range_m`` is set for radar; ``sigma_pos_m`` for ADS-B position reports.
     ``scan_period_s`` is the nominal revisit (the simulator uses it; the tracker
     treats every detection at its own time).
+
+    Detection probability: ``p_detect`` for a target within ``max_range_m``, none
+    beyond. ``pd_half_range_m`` (optional) adds a gradual fall-off -- an acoustic
+    array's reach shrinks with ambient noise -- as a logistic of range, half of
+    ``p_detect`` at ``pd_half_range_m`` with scale ``pd_falloff_m`` (default 0.1 x
+    ``pd_half_range_m``): ``p_detect / (1 + exp((r - r_half) / falloff))``. See
+    :meth:`log_detection_probability`.
     """
 
     id: str
@@ -73,11 +80,56 @@ class Sensor:
     intrinsics: Optional[Intrinsics] = None
     sigma_px: Optional[float] = None
     speed_of_sound_mps: float = 343.0
+    pd_half_range_m: Optional[float] = None
+    pd_falloff_m: Optional[float] = None
     extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     @property
     def position_array(self) -> np.ndarray:
         return np.asarray(self.position, dtype=float)
+
+    @property
+    def coverage_range_m(self) -> float:
+        """Range (m) within which the sensor detects with at least half its ``p_detect``:
+        ``max_range_m``, or ``pd_half_range_m`` where that is nearer."""
+        if self.pd_half_range_m is None:
+            return float(self.max_range_m)
+        return float(min(self.max_range_m, self.pd_half_range_m))
+
+    def log_detection_probability(self, range_m, sigma_range_m=0.0) -> np.ndarray:
+        """ln P_D of a target at ``range_m`` (m): ln ``p_detect`` + :meth:`log_visibility`."""
+        return np.log(float(np.clip(self.p_detect, 1e-12, 1.0))) + self.log_visibility(range_m, sigma_range_m)
+
+    def log_visibility(self, range_m, sigma_range_m=0.0, range_cut: bool = True) -> np.ndarray:
+        """ln(P_D / p_detect) of a target at ``range_m`` (m) from the sensor, vectorised.
+
+        With ``sigma_range_m`` > 0 the target's range is Gaussian, mean ``range_m`` and
+        that sigma (a track's uncertainty along the line of sight), and P_D is its
+        expectation: the probability Phi((max_range_m - r) / sigma) that the target is
+        within range or, where the sensor has a fall-off, the smaller of that and the
+        fall-off's expectation, 1 / (1 + exp((r - r_half) / sqrt(falloff^2 + pi sigma^2 /
+        8))) (the probit approximation of a Gaussian-averaged logistic, exact at sigma 0 and
+        at r_half; the fall-off is nearly 0 beyond max range, so its expectation already
+        holds the cut, and a product would count the cut twice). At sigma 0 the range cut
+        is a step. Within 0.015 of the exact expectation at sigmas up to four times the
+        fall-off scale (tests/test_sensor_falloff.py). -inf where P_D is 0. ``range_cut=False``: the fall-off alone
+        (0 for a sensor without one).
+        """
+        from scipy.special import log_ndtr
+
+        r = np.asarray(range_m, float)
+        sig = np.broadcast_to(np.asarray(sigma_range_m, float), r.shape)
+        vague = sig > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cut = np.zeros(r.shape) if not range_cut else np.where(
+                vague, log_ndtr((self.max_range_m - r) / np.where(vague, sig, 1.0)),
+                np.where(r <= self.max_range_m, 0.0, -np.inf))
+            if self.pd_half_range_m is None:
+                return cut
+            half = float(self.pd_half_range_m)
+            w = float(self.pd_falloff_m) if self.pd_falloff_m is not None else 0.1 * half
+            fall = -np.logaddexp(0.0, (r - half) / np.sqrt(w**2 + np.pi * sig**2 / 8.0))
+            return np.minimum(cut, fall)
 
     @property
     def measures_elevation(self) -> bool:

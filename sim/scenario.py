@@ -45,7 +45,7 @@ from .confusers import aircraft_plan, bird_plan
 from .environment import Environment
 from .intents import INTENT_CLASSES, PlanContext, make_plan
 from .kinematics import Trajectories, beaufort_gust_sigma_mps, integrate
-from .sensors import ObjectInfo, simulate_sensor
+from .sensors import ObjectInfo, acoustic_half_range_m, simulate_sensor
 from .swarms import COLLECTIVE_INTENTS, FORMATIONS, SwarmSpec, make_swarm
 
 __all__ = [
@@ -451,7 +451,16 @@ def _site_with_environment(site: Site, env) -> Site:
     weather and acoustic noise (operating conditions, not truth), unless the site already states them.
 
     Downstream layers read night from it (``fusion.evidence.site_is_night``); wind is left out.
+    Each acoustic array that does not state its ``pd_half_range_m`` gets the one the
+    ambient noise gives it (``sim.sensors.acoustic_half_range_m``: the reach an operator
+    calibrates for the conditions), so the tracker's detection probability is the
+    simulator's.
     """
+    sensors = tuple(
+        replace(s, pd_half_range_m=acoustic_half_range_m(s, env)) if s.type == "acoustic" and s.pd_half_range_m is None else s
+        for s in site.sensors)
+    if sensors != site.sensors:
+        site = replace(site, sensors=sensors)
     extra = dict(site.extra or {})
     if "environment" in extra or "time_of_day" in extra or "time_of_day_h" in extra:
         return site

@@ -135,12 +135,23 @@ def _state_at_per_object(traj, t_nm):
     return pos, vel, alive
 
 
+def acoustic_half_range_m(sensor: Sensor, env: Environment) -> float:
+    """Range (m) at which an acoustic array detects with half its ``p_detect``: the
+    sensor's ``pd_half_range_m`` where the site states it, else set by the ambient noise
+    (rural 700 m, suburban 450 m, urban 250 m), at most ``max_range_m``."""
+    if sensor.pd_half_range_m is not None:
+        return float(sensor.pd_half_range_m)
+    return float(min(_ACOUSTIC_R50_M[env.acoustic_noise], sensor.max_range_m))
+
+
 def acoustic_pd(sensor: Sensor, range_m, env: Environment):
     """Acoustic detection probability at ``range_m``: ``p_detect`` times a logistic
-    fall-off with 50 % point ``r50`` set by the ambient noise (rural 700 m,
-    suburban 450 m, urban 250 m; at most ``max_range_m``), width 0.1 r50."""
-    r50 = min(_ACOUSTIC_R50_M[env.acoustic_noise], sensor.max_range_m)
-    return sensor.p_detect / (1.0 + np.exp((np.asarray(range_m, float) - r50) / (0.1 * r50)))
+    fall-off with 50 % point ``r50`` (:func:`acoustic_half_range_m`) and scale
+    ``pd_falloff_m`` (default 0.1 r50); none beyond ``max_range_m`` (the caller's cut).
+    The same law as :meth:`Sensor.log_detection_probability`."""
+    r50 = acoustic_half_range_m(sensor, env)
+    w = sensor.pd_falloff_m if sensor.pd_falloff_m is not None else 0.1 * r50
+    return sensor.p_detect / (1.0 + np.exp((np.asarray(range_m, float) - r50) / w))
 
 
 def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, duration_s: float,
@@ -174,7 +185,7 @@ def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, du
         pd = acoustic_pd(sensor, rng_m, env) * np.where(is_air, 0.5, 1.0)
         det = visible & (u < pd)
         base = _ACOUSTIC_MU[env.acoustic_noise]
-        r50 = min(_ACOUSTIC_R50_M[env.acoustic_noise], sensor.max_range_m)
+        r50 = acoustic_half_range_m(sensor, env)
         mu = np.where(is_drone, base * (1.0 - 0.3 * np.clip(rng_m / r50, 0, 1)), np.where(is_bird, 0.2, 0.3))
     elif typ == "radar":
         pd = sensor.p_detect * np.where(is_bird, 0.7, 1.0)

@@ -59,7 +59,7 @@ def test_a_direction_finder_that_never_reported_the_track_misses_it_at_each_scan
 
 
 def test_shared_visibility_is_validated_and_round_trips():
-    assert TrackerConfig().shared_visibility == ("rf",)
+    assert TrackerConfig().shared_visibility == ("rf", "acoustic")
     assert TrackerConfig.from_dict({"shared_visibility": ["rf", "acoustic"]}).shared_visibility == ("rf", "acoustic")
     assert TrackerConfig(shared_visibility=["rf"]).to_dict()["shared_visibility"] == ["rf"]
     with pytest.raises(ValueError, match="shared_visibility"):

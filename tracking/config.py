@@ -90,7 +90,7 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped.
     "max_position_sigma_m": 80.0,
     # A track of passive sensors only is dropped when one sensor of a shared_visibility type
-    # (RF) that covers it has missed it in a run whose probability under the track,
+    # (RF, acoustic) that covers it has missed it in a run whose probability under the track,
     # prod(1 - P_D x P(inside range)), is below this (6 misses at P_D 0.9; 0 disables):
     # the bearings that keep it alive meet where no target is (Tracker._unseen).
     "miss_run_prob": 1e-6,
@@ -238,8 +238,12 @@ class TrackerConfig:
     a sensor's detections for tracks beyond its ``max_range_m`` by more than the
     gate's sigmas of their range uncertainty; ``coverage_pd`` weigh each track's
     detection probability in association by the probability that it lies within
-    the sensor's ``max_range_m``, ``Phi((max_range - r) / sigma_r)``;
-    ``timing_window`` number of
+    the sensor's ``max_range_m``, ``Phi((max_range - r) / sigma_r)``, and by the
+    sensor's fall-off with range where the site states one (``pd_half_range_m``;
+    ``Sensor.log_visibility``); ``shared_visibility`` sensor types whose
+    visibility of a target is the target's (an RF link, a drone's sound: every
+    such sensor covering a passive-only track that one of them detected counts
+    its misses); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
@@ -269,7 +273,7 @@ class TrackerConfig:
     spatial_gate: bool = True
     gate_coverage: bool = True
     coverage_pd: bool = True
-    shared_visibility: Tuple[str, ...] = ("rf",)
+    shared_visibility: Tuple[str, ...] = ("rf", "acoustic")
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0

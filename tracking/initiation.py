@@ -339,6 +339,7 @@ class AutoInitiator:
         self._pos = np.array([s.position for s in self._sensors], float).reshape(-1, 3)
         self._pd = np.array([s.p_detect for s in self._sensors], float)
         self._maxr = np.array([s.max_range_m for s in self._sensors], float)
+        self._cover_r = np.array([s.coverage_range_m for s in self._sensors], float)
         self._acoustic = np.array([s.type == "acoustic" for s in self._sensors], bool)
         self._c_sound = np.array([s.speed_of_sound_mps for s in self._sensors], float)
         self._last_seen = np.full(len(self._sensors), -np.inf)
@@ -460,7 +461,7 @@ class AutoInitiator:
         # reach again after triangulation (_within_reach). A pair with an elevation keeps the
         # hard cut: its height is the elevation's, and a false alarm's elevation moves the
         # point out of the other sensors' coverage, lowering the support a tuple needs.
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # near-parallel pairs: not good above
             sig_line = np.maximum(ra * allb.sig_az[ia], rb * allb.sig_az[ib]) / np.abs(cross_ab)
         k_reach = float(np.sqrt(chi2.ppf(p["consistency_probability"], 1)))
         relax = np.where(~np.isfinite(allb.el[ia]) & ~np.isfinite(allb.el[ib]), k_reach * sig_line, 0.0)
@@ -514,14 +515,15 @@ class AutoInitiator:
         for s in range(n_s):
             rel = pts - self._pos[s]
             rng = np.linalg.norm(rel, axis=1)
-            covers = (rng <= self._maxr[s]) & active[s]
+            covers = (rng <= self._cover_r[s]) & active[s]
             is_member = member[:, s] >= 0
             n_cover += covers | is_member
             sel = np.flatnonzero(allb.sensor == s)
-            pd = self._pd[s]
+            # P_D at the candidate point (the sensor's fall-off with range, if any)
+            pd = np.clip(self._pd[s] * np.exp(self._sensors[s].log_visibility(rng, range_cut=False)), 1e-12, 1.0 - 1e-12)
             lam = max(self.clutter_density.get(self._sensors[s].id, 1e-3), 1e-300)
             if len(sel) == 0:
-                llr += np.where(covers & ~is_member, np.log(max(1.0 - pd, 1e-12)), 0.0)
+                llr += np.where(covers & ~is_member, np.log1p(-pd), 0.0)
                 continue
             az_pred = np.arctan2(rel[:, 0], rel[:, 1]) % _TWO_PI
             el_pred = np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1]))
@@ -573,7 +575,7 @@ class AutoInitiator:
             member[joins, s] = best_j[joins]
             n_support += joins
             gain = np.log(pd) + best_ll - np.log(lam)
-            llr += np.where(passes, gain, np.where(covers, np.log(max(1.0 - pd, 1e-12)), 0.0))
+            llr += np.where(passes, gain, np.where(covers, np.log1p(-pd), 0.0))
         need = np.minimum(int(p["min_sensors"]), np.maximum(n_cover, 2))
         viable = np.flatnonzero((n_support >= need) & (llr > 0.0))
         # 3. greedy S-D assignment: best score first, each bearing once.

@@ -46,7 +46,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import log_ndtr
 from droneshield.core.types import Detection, Site, TrackState
 
 from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
@@ -663,10 +662,12 @@ class Tracker:
             if cfg.coverage_pd and sensor.type != "adsb":
                 # P_D of a track = the sensor's P_D x the probability that the target lies
                 # within the sensor's range, Phi((max_range - r) / sigma_r) with sigma_r the
-                # track's range sigma along the line of sight: a vague track near or beyond the
+                # track's range sigma along the line of sight, x the sensor's fall-off with
+                # range where the site states one (pd_half_range_m), averaged over the same
+                # range spread (Sensor.log_visibility): a vague track near or beyond the
                 # coverage edge is an unlikely source of the sensor's reports.
                 excess, sig_r = reach
-                log_pd = log_pd + log_ndtr(-excess / np.maximum(sig_r, 1e-6))
+                log_pd = log_pd + sensor.log_visibility(excess + sensor.max_range_m, np.maximum(sig_r, 1e-6))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
             sel = normal[pt]
@@ -729,9 +730,10 @@ class Tracker:
             # cannot see this target at all (out of its field of view in practice, a
             # different ambient noise) says nothing about it. For the types in
             # config.shared_visibility the visibility is the target's: an RF emitter that
-            # one direction finder hears is heard by every one in range, so a track any
-            # of them has detected can be missed by all (a triangulation ghost of two
-            # sensors' bearings is then missed by the third at its rate).
+            # one direction finder hears is heard by every one in range (a drone's sound by
+            # every array within its reach, the association P_D holding that reach), so a
+            # track any of them has detected can be missed by all (a triangulation ghost of
+            # two sensors' bearings is then missed by the third at its rate).
             si = self._sensor_index[sensor.id]
             bit = np.uint64(1 << si)
             seen = (c["smask"] & bit) != 0
@@ -1170,7 +1172,7 @@ class Tracker:
         rel = x6[:, :3] - sensor.position_array
         rng = np.linalg.norm(rel, axis=1)
         finite = np.all(np.isfinite(zhat), axis=1)
-        covered = finite & (rng <= sensor.max_range_m)
+        covered = finite & (rng <= sensor.coverage_range_m)
         # A sensor reports only targets inside its range: a track whose range from the
         # sensor exceeds max_range_m by more than the gate's sigmas of its range
         # uncertainty (sqrt(u^T P u) along the line of sight u) cannot be the source of
@@ -1607,7 +1609,7 @@ class Tracker:
         """Bool per track: a sensor that would see it has missed it too long for it to be there.
 
         For the sensor types of ``config.shared_visibility`` (RF: a drone's link is heard by
-        every direction finder in range) a track that one sensor of the type has detected
+        every direction finder in range; acoustic: its sound by every array within reach) a track that one sensor of the type has detected
         is a target every sensor of the type covering it detects with its P_D. A run of
         misses of one of them whose probability under the track (the product of
         ``1 - P_D x P(inside its range)``, ``mrun``) falls below

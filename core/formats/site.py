@@ -2,7 +2,7 @@
 
 Frames and units: ``position`` ENU metres about ``origin`` (WGS84 ``lat``/``lon``
 degrees, ``alt`` metres); ``sigma_*_deg`` degrees, ``sigma_range_m`` /
-``sigma_pos_m`` / ``max_range_m`` metres, ``sigma_px`` pixels,
+``sigma_pos_m`` / ``max_range_m`` / ``pd_half_range_m`` / ``pd_falloff_m`` metres, ``sigma_px`` pixels,
 ``scan_period_s`` seconds, ``speed_of_sound_mps`` m/s; camera
 ``orientation_deg`` {yaw (compass bearing of the optical axis), pitch (up
 positive), roll} degrees.
@@ -51,7 +51,7 @@ __all__ = [
 
 SENSOR_FIELDS = (
     "id", "type", "position", "sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_pos_m", "p_detect",
-    "clutter_per_scan", "max_range_m", "scan_period_s", "orientation_deg", "intrinsics", "sigma_px", "speed_of_sound_mps",
+    "clutter_per_scan", "max_range_m", "pd_half_range_m", "pd_falloff_m", "scan_period_s", "orientation_deg", "intrinsics", "sigma_px", "speed_of_sound_mps",
 )
 ASSET_FIELDS = ("id", "position", "radius_m")
 SITE_FIELDS = ("origin", "sensors", "assets")
@@ -308,7 +308,8 @@ def _nested(obj: dict, extra, name: str) -> dict:
 def sensor_to_dict(s: Sensor) -> dict:
     """The JSON object of a sensor: documented field order, ``None`` fields omitted, extras last."""
     d = {"id": s.id, "type": s.type, "position": list(s.position)}
-    for k in ("sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_pos_m", "p_detect", "clutter_per_scan", "max_range_m", "scan_period_s"):
+    for k in ("sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_pos_m", "p_detect", "clutter_per_scan", "max_range_m",
+              "pd_half_range_m", "pd_falloff_m", "scan_period_s"):
         v = getattr(s, k)
         if v is not None:
             d[k] = v
