@@ -146,7 +146,10 @@ def test_stationary_mode_probabilities_are_proportional_to_the_mean_sojourn_time
     # mode i, mu_i (1 - pi_ii), is the same for every mode, so mu_i ~ 1 / (1 - pi_ii),
     # which tends to T_i / dt: between detections a drone is a priori in each flight
     # phase for the fraction of time that phase lasts (cruise 20 s of the 41 s total).
+    # (The even spread of exits, the default; test_a_hover_ends_in_an_acceleration for
+    # hover_exit_manoeuvre.)
     ms = default_mode_set()
+    assert ms.exits is None
     T = np.array(ms.sojourn_s)
     for dt, expected in ((1.0, 1.0 / -np.expm1(-1.0 / T)), (1e-4, T)):
         Pi = ms.transition_matrix(np.array([dt]))[0]
@@ -159,6 +162,35 @@ def test_stationary_mode_probabilities_are_proportional_to_the_mean_sojourn_time
     np.testing.assert_allclose(ms.initial_mu(), T / T.sum(), rtol=1e-12)
     fixed = ModeSet((ConstantVelocity(), NearHover()), matrix=((0.9, 0.1), (0.2, 0.8)))
     np.testing.assert_allclose(fixed.initial_mu(), [2.0 / 3.0, 1.0 / 3.0], rtol=1e-12)  # 0.1 mu_1 = 0.2 mu_2
+
+
+def test_a_hover_ends_in_an_acceleration():
+    ms = default_mode_set(hover_exit_manoeuvre=0.5)
+    names = ms.mode_names
+    h, m = names.index("hover"), names.index("manoeuvre")
+    dt = np.array([0.1, 2.0])
+    Pi = ms.transition_matrix(dt)
+    np.testing.assert_allclose(Pi.sum(-1), 1.0, rtol=1e-12)
+    # the sojourn times are unchanged; only where the hover's sojourn ends
+    np.testing.assert_allclose(np.diagonal(Pi, axis1=1, axis2=2), np.exp(-dt[:, None] / np.array(ms.sojourn_s)), rtol=1e-12)
+    leave = 1.0 - Pi[:, h, h]
+    np.testing.assert_allclose(Pi[:, h, m], 0.5 * leave, rtol=1e-12)
+    for j in set(range(5)) - {h, m}:
+        np.testing.assert_allclose(Pi[:, h, j], leave / 6.0, rtol=1e-12)
+        np.testing.assert_allclose(Pi[:, 0, j if j else 1], (1.0 - Pi[:, 0, 0]) / 4.0, rtol=1e-12)  # cruise: even
+    # initial probabilities: the continuous-time chain's stationary law (rates E_ij / T_i),
+    # which the step matrices leave (nearly) unchanged at small steps
+    mu = ms.initial_mu()
+    np.testing.assert_allclose(mu @ ms.transition_matrix(np.array([1e-4]))[0], mu, atol=1e-9)
+    assert mu[m] > default_mode_set().initial_mu()[m]
+    # explicit exits and their validation
+    cfg = motion_model_from_config({"name": "imm", "modes": ["cv", "hover"], "sojourn_s": [5, 4],
+                                    "exits": [[0, 1], [1, 0]]})
+    assert cfg.exits == ((0.0, 1.0), (1.0, 0.0))
+    with pytest.raises(ValueError, match="exits"):
+        ModeSet((ConstantVelocity(), NearHover()), exits=((0.5, 0.5), (1.0, 0.0)))
+    with pytest.raises(ValueError, match="hover_exit_manoeuvre"):
+        default_mode_set(hover_exit_manoeuvre=1.5)
 
 
 def test_models_are_built_by_name_from_config_and_bad_configs_say_why():

@@ -374,12 +374,16 @@ class ModeSet:
         \pi_{ij}(\Delta t) = \frac{1 - \pi_{ii}}{M - 1}\ (j \ne i)
 
     unless a fixed row-stochastic ``matrix`` (M, M) is given, which is then used
-    for every step regardless of :math:`\Delta t`.
+    for every step regardless of :math:`\Delta t`. ``exits`` (M, M), zero diagonal,
+    rows summing to 1, says where a mode's sojourn ends instead of the even spread:
+    :math:`\pi_{ij}(\Delta t) = (1 - \pi_{ii})\, E_{ij}` (a hover ends in an
+    acceleration, not in a steady cruise).
     """
 
     models: Tuple[Any, ...]
     sojourn_s: Tuple[float, ...] = ()
     matrix: Optional[Tuple[Tuple[float, ...], ...]] = None
+    exits: Optional[Tuple[Tuple[float, ...], ...]] = None
     initial_probabilities: Optional[Tuple[float, ...]] = None
     name: str = "imm"
 
@@ -400,6 +404,12 @@ class ModeSet:
             Pi = np.asarray(self.matrix, dtype=float)
             if Pi.shape != (M, M) or np.any(Pi < 0) or not np.allclose(Pi.sum(1), 1.0):
                 raise ValueError(f"matrix must be a row-stochastic ({M}, {M}) array, got {Pi.tolist()}")
+        if self.exits is not None:
+            E = np.asarray(self.exits, dtype=float)
+            if (E.shape != (M, M) or np.any(E < 0) or np.any(np.diag(E) != 0)
+                    or (M > 1 and not np.allclose(E.sum(1), 1.0))):
+                raise ValueError(f"exits must be a ({M}, {M}) array with a zero diagonal and rows summing to 1, got {E.tolist()}")
+            object.__setattr__(self, "exits", tuple(tuple(float(v) for v in row) for row in E))
         mu0 = self.initial_probabilities
         if mu0 is not None:
             mu0 = np.asarray(mu0, dtype=float)
@@ -430,9 +440,16 @@ class ModeSet:
         M = self.n_modes
         if self.initial_probabilities is not None:
             return np.asarray(self.initial_probabilities, dtype=float)
-        if self.matrix is None:
+        if self.matrix is None and self.exits is None:
             T = np.asarray(self.sojourn_s, dtype=float)
             return T / T.sum()
+        if self.matrix is None:
+            # stationary law of the continuous-time chain: generator rates E_ij / T_i
+            G = np.asarray(self.exits, dtype=float) / np.asarray(self.sojourn_s, dtype=float)[:, None]
+            G[np.arange(M), np.arange(M)] = -G.sum(1)
+            w, V = np.linalg.eig(G.T)
+            mu = np.abs(np.real(V[:, np.argmin(np.abs(w))]))
+            return mu / mu.sum() if mu.sum() > 0 else np.full(M, 1.0 / M)
         w, V = np.linalg.eig(np.asarray(self.matrix, dtype=float).T)
         mu = np.abs(np.real(V[:, np.argmin(np.abs(w - 1.0))]))
         return mu / mu.sum() if mu.sum() > 0 else np.full(M, 1.0 / M)
@@ -446,7 +463,10 @@ class ModeSet:
         if M == 1:
             return np.ones((dt.shape[0], 1, 1))
         stay = np.exp(-dt[:, None] / np.asarray(self.sojourn_s)[None, :])  # (n, M)
-        Pi = np.repeat(((1.0 - stay) / (M - 1))[:, :, None], M, axis=2)
+        if self.exits is not None:
+            Pi = (1.0 - stay)[:, :, None] * np.asarray(self.exits, dtype=float)[None]
+        else:
+            Pi = np.repeat(((1.0 - stay) / (M - 1))[:, :, None], M, axis=2)
         idx = np.arange(M)
         Pi[:, idx, idx] = stay
         return Pi
@@ -461,6 +481,8 @@ def default_mode_set(
     q_manoeuvre_mps2: float = 20.0,
     sojourn_s: Sequence[float] = (20.0, 4.0, 4.0, 10.0, 3.0),
     q_manoeuvre_vertical_mps2: Optional[float] = 2.0,
+    hover_exit_manoeuvre: Optional[float] = None,
+    exits: Optional[Sequence[Sequence[float]]] = None,
 ) -> ModeSet:
     """Drone modes: cruise (CV, low q), turn left / right (CT), hover (OU), manoeuvre/dive (CV, high q).
 
@@ -494,6 +516,20 @@ def default_mode_set(
     lateral acceleration (omega = a / v, 5 m/s^2 at 10 m/s); a 15 deg/s mode
     is a 2.6 m/s^2 turn at 10 m/s, and sharper waypoint turns fell to the
     high-noise manoeuvre mode.
+
+    Where a sojourn ends (``ModeSet.exits``): evenly among the other modes (0.25
+    each). A hover ends in an acceleration -- a drone leaving station speeds up to
+    its next leg at several m/s^2, the manoeuvre mode, not a steady cruise or a turn
+    at speed: ``hover_exit_manoeuvre`` (a probability) sends that share of the
+    hover's exits to the manoeuvre mode and the rest evenly to the other three. With
+    the even spread a hovering track's prediction gives the manoeuvre mode 0.2 % per
+    0.1 s step, and a drone leaving station at 6 m/s^2 is 5-10 m/s off with a 1 m/s
+    velocity sigma for a second or two (passive-only NEES 80-100 on the
+    area-reconnaissance drone at each departure). 0.5 measured better on the radar
+    benchmark (seeds 1-6 by 0.15-0.36 m) and the scenarios, but the steady drones
+    grew more conservative and passive seed 2's mean NEES fell under its interval
+    (5.61 -> 5.21): not the default (docs/tracker.md, "Where a hover ends").
+    ``exits`` (M x M) overrides the whole law.
     """
     return ModeSet(
         models=(
@@ -504,7 +540,22 @@ def default_mode_set(
             ConstantVelocity(q_manoeuvre_mps2, q_vertical_mps2=q_manoeuvre_vertical_mps2, name="manoeuvre"),
         ),
         sojourn_s=tuple(sojourn_s),
+        exits=_default_exits(hover_exit_manoeuvre) if exits is None else tuple(tuple(r) for r in exits),
     )
+
+
+def _default_exits(hover_exit_manoeuvre: Optional[float]):
+    """Exit law of the five default modes (cruise, left, right, hover, manoeuvre): even,
+    except the hover's share ``hover_exit_manoeuvre`` to the manoeuvre mode."""
+    if hover_exit_manoeuvre is None:
+        return None
+    h = float(hover_exit_manoeuvre)
+    if not 0.0 <= h <= 1.0:
+        raise ValueError(f"hover_exit_manoeuvre must be a probability in [0, 1], got {hover_exit_manoeuvre!r}")
+    E = np.full((5, 5), 0.25)
+    np.fill_diagonal(E, 0.0)
+    E[3] = [(1.0 - h) / 3.0, (1.0 - h) / 3.0, (1.0 - h) / 3.0, 0.0, h]
+    return tuple(tuple(float(v) for v in row) for row in E)
 
 
 def _build_imm(**kw) -> ModeSet:
@@ -516,6 +567,7 @@ def _build_imm(**kw) -> ModeSet:
         models=models,
         sojourn_s=tuple(kw.pop("sojourn_s", ())),
         matrix=kw.pop("matrix", None),
+        exits=kw.pop("exits", None),
         initial_probabilities=kw.pop("initial_probabilities", None),
     )
 
