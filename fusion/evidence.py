@@ -18,8 +18,9 @@ Sensing evidence, modality m in {rf, acoustic, visual} (visual = camera):
   during the window, evaluated on the snapshot times and weighted by the
   fraction of P_d that applies there: range <= ``max_range_m``; a camera also
   needs the track inside its image and near enough for a small drone
-  (0.35 m) to span 2 px; an acoustic array's P_d falls off logistically with
-  range (50 % at ``extra["r50_m"]``, default half the max range);
+  (0.35 m) to span 2 px; the sensor's fall-off with range where the site states
+  one (``pd_half_range_m``, ``Sensor.log_visibility``), else for an acoustic array
+  a logistic fall-off, 50 % at ``extra["r50_m"]``, default half the max range;
 * hit rate :math:`h_m = \\min(1, n_m / e_m)`;
 * per-detection drone likeness ``q``: the detection ``confidence``, except for a
   camera class naming a non-drone (``bird``, ``aircraft``, ...) where it is
@@ -284,8 +285,10 @@ def _detect_weight(sensor, pos: np.ndarray, config: EvidenceConfig, camera=None)
     0 outside coverage: beyond ``max_range_m``; for a camera also outside the image or
     too far for a drone of the reference size (``camera_reference_size_m``, default the
     smallest class of :data:`~droneshield.tracking.measurements.DRONE_SIZE_M`) to span
-    ``camera_min_px`` pixels. Acoustic arrays fall off logistically with range, 50 %
-    at ``sensor.extra["r50_m"]`` (default half of ``max_range_m``), width 0.1 r50.
+    ``camera_min_px`` pixels. A sensor whose site entry states its fall-off
+    (``pd_half_range_m``) falls off by it (``Sensor.log_visibility``); an acoustic array
+    that does not, logistically, 50 % at ``sensor.extra["r50_m"]`` (default half of
+    ``max_range_m``), width 0.1 r50.
     ``camera``: the sensor's posed :class:`~droneshield.core.camera.CameraModel` (cached by callers).
     """
     rel = pos - sensor.position_array
@@ -297,6 +300,8 @@ def _detect_weight(sensor, pos: np.ndarray, config: EvidenceConfig, camera=None)
         depth = cam.to_camera(pos)[:, 2]
         size_px = sensor.intrinsics.fx * _reference_size_m(config) / np.maximum(depth, 1e-6)
         w *= in_front & cam.in_image(np.where(np.isfinite(uv), uv, -1.0)) & (size_px >= config.camera_min_px)
+    if sensor.pd_half_range_m is not None:
+        w *= np.exp(sensor.log_visibility(rng_m, range_cut=False))
     elif sensor.type == "acoustic":
         r50 = float(sensor.extra.get("r50_m", 0.5 * sensor.max_range_m))
         with np.errstate(over="ignore"):
@@ -310,12 +315,17 @@ def _detect_weight_uncertain(sensor, pos: np.ndarray, P_pos: np.ndarray, config:
 
     With the range r ~ N(r_hat, sigma_r^2), sigma_r^2 = u^T P u (u the unit line of sight):
     Phi((max_range_m - r_hat) / sigma_r); a camera also needs the point estimate inside its
-    image. Only these hard limits: the acoustic fall-off of :func:`_detect_weight` is an
-    expectation model whose 50 % range depends on ambient noise the site may not state, so it
-    is not used to rule a source out.
+    image. A sensor whose site entry states its fall-off (``pd_half_range_m``) adds it,
+    averaged over the same range spread (``Sensor.log_visibility``, as the tracker's
+    association does). Otherwise only these hard limits: the default acoustic fall-off of
+    :func:`_detect_weight` is a guess at a 50 % range that depends on ambient noise the site
+    does not state, so it is not used to rule a source out.
     """
     excess, sig = range_beyond_sensor(pos, P_pos, sensor.position_array, sensor.max_range_m)
-    w = ndtr(-excess / np.maximum(sig, 1e-6))
+    if sensor.pd_half_range_m is not None:
+        w = np.exp(sensor.log_visibility(excess + sensor.max_range_m, np.maximum(sig, 1e-6)))
+    else:
+        w = ndtr(-excess / np.maximum(sig, 1e-6))
     if sensor.type == "camera" and sensor.intrinsics is not None and sensor.orientation is not None:
         cam = camera if camera is not None else sensor.camera_model()
         uv, in_front = cam.project(pos)

@@ -300,6 +300,29 @@ def test_a_track_beyond_the_sensors_range_takes_no_share_of_its_bearing():
     assert off[("2", "b1")] == pytest.approx(0.5, abs=0.02)
 
 
+def test_an_arrays_stated_reach_rules_out_a_track_beyond_it_and_sets_the_expected_count():
+    # A bird at 200 m and a drone at 700 m on nearly one azimuth and elevation from an acoustic
+    # array that reaches to 1,000 m: without a stated fall-off the report is shared (both within
+    # range); with half P_D at 350 m (P_D at 700 m: 0.9 / (1 + e^10)) the drone cannot have made it.
+    def site(**kw):
+        return Site(sensors=(Sensor("ac1", "acoustic", (0.0, 0.0, 0.0), sigma_az_deg=3.0, sigma_el_deg=3.0,
+                                    p_detect=0.9, max_range_m=1000.0, scan_period_s=1.0, **kw),), assets=())
+    bird = (0.0, 200.0, 20.0)
+    drone = (np.sin(np.radians(0.1)) * 700.0, np.cos(np.radians(0.1)) * 700.0, 70.0)
+    det = Detection(1.0, "ac1", "a1", confidence=0.8, az_deg=0.05, el_deg=5.7)
+    tracks = _static(1, bird, (0.0, 1.0), ["a1"]) + _static(2, drone, (0.0, 1.0))
+    shared = association_weights(site(), tracks, [det])
+    assert shared[("2", "a1")] > 0.2
+    heard = association_weights(site(pd_half_range_m=350.0), tracks, [det])
+    assert heard.get(("2", "a1"), 0.0) < 1e-3 and heard[("1", "a1")] == pytest.approx(1.0, abs=0.03)
+    # the detections expected of a track there follow the stated law, not the default guess
+    from droneshield.fusion.evidence import _detect_weight
+    s = site(pd_half_range_m=350.0, pd_falloff_m=20.0).sensors[0]
+    pts = np.array([[0.0, r, 0.0] for r in (100.0, 350.0, 500.0, 1200.0)])
+    np.testing.assert_allclose(_detect_weight(s, pts, EvidenceConfig()),
+                               [1.0 / (1.0 + np.exp(-12.5)), 0.5, 1.0 / (1.0 + np.exp(7.5)), 0.0], rtol=1e-9)
+
+
 def test_duplicate_tracks_of_one_target_are_not_rivals():
     # Two tracks 2 m apart with 5 m sigmas are one target twice: each keeps the full marginal.
     det = Detection(1.0, "rf1", "b1", confidence=0.9, az_deg=0.0)
