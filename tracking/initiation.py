@@ -446,7 +446,7 @@ class AutoInitiator:
         ub = np.stack([np.sin(allb.az[ib]), np.cos(allb.az[ib])], -1)
         d = sb[:, :2] - sa[:, :2]
         cross_ab = ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # near-parallel pairs: not good below
             ra = (d[:, 0] * ub[:, 1] - d[:, 1] * ub[:, 0]) / cross_ab
             rb = (d[:, 0] * ua[:, 1] - d[:, 1] * ua[:, 0]) / cross_ab
         good = (np.abs(cross_ab) > np.sin(np.radians(2.0))) & (ra > 1.0) & (rb > 1.0)
