@@ -791,7 +791,9 @@ def association_weights(
         # Detections expected from each track over its life in this sensor's range (emitter rate).
         exp_k = np.zeros(len(keys))
         for k in range(len(keys)):
-            inside = np.linalg.norm(xs[k][:, 0:3] - sen.position_array, axis=1) <= sen.max_range_m
+            # (the fraction of P_D at each point: within max range, x the stated fall-off if any)
+            r_k = np.linalg.norm(xs[k][:, 0:3] - sen.position_array, axis=1)
+            inside = np.exp(sen.log_visibility(r_k)) if sen.pd_half_range_m is not None else (r_k <= sen.max_range_m)
             exp_k[k] = float(np.diff(tt[k]) @ inside[1:]) * sen.p_detect / max(sen.scan_period_s, 1e-9)
         groups.setdefault(SENSOR_TYPE_MODALITY[sen.type], []).append(
             (dets, di, ki, lik, np.exp(log_c - top), exp_k, dup))
