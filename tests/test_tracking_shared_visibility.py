@@ -82,3 +82,45 @@ def test_a_run_of_misses_too_unlikely_for_a_target_rejects_the_track():
     snaps, stats = _run((), miss_run_prob=1e-6)
     assert stats["dropped_unseen"] + stats["deleted_unseen"] == 0
     assert len({s.track for s in snaps}) == 1 and snaps[-1].t > 14.0
+
+
+def _acoustic_run(ac2_half_range_m, shared=("rf", "acoustic")):
+    """rf1-rf3 and ac1 report a drone 300 m from ac2; ac2 scans but reports only a bearing 150 deg off."""
+    target = np.array([100.0, 900.0, 60.0])
+    ac = [("ac1", (0.0, 700.0, 2.0)), ("ac2", (300.0, 1100.0, 2.0))]
+    sensors = [Sensor(i, "rf", p, sigma_az_deg=1.5, p_detect=PD, clutter_per_scan=0.1, max_range_m=2500.0,
+                      scan_period_s=0.5) for i, p in RF[:3]]
+    sensors += [Sensor(i, "acoustic", p, sigma_az_deg=2.0, sigma_el_deg=3.0, p_detect=PD, clutter_per_scan=0.2,
+                       max_range_m=1000.0, scan_period_s=0.5, pd_half_range_m=500.0 if i == "ac1" else ac2_half_range_m)
+                for i, p in ac]
+    tr = Tracker(Site(sensors=tuple(sensors)), shared_visibility=shared, delete={"miss_run_prob": 0.0})
+    rng = np.random.default_rng(4)
+    snaps = []
+    for k in range(30):
+        t = 0.5 * k
+        dets = [Detection(t=t + 0.01 * j, sensor=i, id=f"{i}-{k}", az_deg=_az_deg(target, p) + rng.normal(0.0, 1.5))
+                for j, (i, p) in enumerate(RF[:3])]
+        d = target - np.asarray(ac[0][1])
+        el = float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+        dets.append(Detection(t=t + 0.03, sensor="ac1", id=f"ac1-{k}", az_deg=_az_deg(target, ac[0][1]) + rng.normal(0.0, 2.0),
+                              el_deg=el + rng.normal(0.0, 3.0)))
+        dets.append(Detection(t=t + 0.04, sensor="ac2", id=f"ac2-{k}", az_deg=(_az_deg(target, ac[1][1]) + 150.0) % 360.0,
+                              el_deg=10.0))
+        snaps += tr.process(dets)
+    conf = [s for s in snaps if s.status == "confirmed"]
+    assert conf and {s.track for s in conf} == {conf[0].track}
+    return conf[-1].extra["score"]
+
+
+def test_an_acoustic_array_shares_visibility_only_where_its_reach_is_stated():
+    # ac2 states its reach (half P_D at 600 m; the drone is 300 m away): it misses the track
+    # at each scan, as a direction finder would
+    stated = _acoustic_run(600.0)
+    # it does not: its max_range_m is where it may still report, not where it hears, so it keeps
+    # the per-sensor rule (it never heard the track, so it never misses it) -- exactly as if
+    # acoustic visibility were not shared at all
+    unstated = _acoustic_run(None)
+    assert unstated == pytest.approx(_acoustic_run(None, shared=("rf",)), abs=1e-9)
+    assert unstated == pytest.approx(_acoustic_run(600.0, shared=("rf",)), abs=1e-9)
+    # about 28 misses at P_D 0.9 x 0.99 each: far lower
+    assert stated < unstated - 20 * -np.log(1.0 - 0.85)

@@ -243,7 +243,8 @@ class TrackerConfig:
     ``Sensor.log_visibility``); ``shared_visibility`` sensor types whose
     visibility of a target is the target's (an RF link, a drone's sound: every
     such sensor covering a passive-only track that one of them detected counts
-    its misses); ``timing_window`` number of
+    its misses; an acoustic array only where its site entry states its reach,
+    ``pd_half_range_m``); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of

@@ -263,8 +263,14 @@ class Tracker:
         self._radar_idx = np.array([i for i, s in enumerate(site.sensors) if s.type == "radar"], np.int64)
         self._last_scan_t = np.full(len(site.sensors), -np.inf)  # time of each sensor's latest scan (s)
         self._localising_bits = sum(1 << i for i, s in enumerate(site.sensors) if s.type in _LOCALISING)
-        # Sensors of each type whose visibility of a target is the target's (config.shared_visibility).
-        self._type_bits = {typ: sum(1 << i for i, s in enumerate(site.sensors) if s.type == typ)
+        # Sensors whose visibility of a target is the target's (config.shared_visibility): those of
+        # the listed types, except acoustic arrays whose site entry does not state their reach
+        # (pd_half_range_m): an array's max_range_m is where it may still report, not where it
+        # hears a drone (that depends on the ambient noise), so its misses of a drone it never
+        # heard say nothing unless the reach is stated.
+        self._shares = np.array([s.type in cfg.shared_visibility and (s.type != "acoustic" or s.pd_half_range_m is not None)
+                                 for s in site.sensors], bool)
+        self._type_bits = {typ: sum(1 << i for i, s in enumerate(site.sensors) if s.type == typ and self._shares[i])
                            for typ in {s.type for s in site.sensors}}
         # Sensors whose reports carry height information (elevation, range or position).
         self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
@@ -305,7 +311,7 @@ class Tracker:
         sig_c = cfg.confirm["max_position_sigma_m"]
         self._confirm_sigma_m = float(self.rules.max_position_sigma_m if sig_c is None else sig_c)
         # Sensors of the shared_visibility types, whose runs of misses can reject a track (_unseen).
-        self._shared_idx = np.array([i for i, s in enumerate(site.sensors) if s.type in cfg.shared_visibility], np.int64)
+        self._shared_idx = np.flatnonzero(self._shares).astype(np.int64)
         self._shared_bits = np.uint64(sum(1 << int(i) for i in self._shared_idx))
         self._cols = self._empty_columns()
         self._next_id = 0
@@ -737,7 +743,7 @@ class Tracker:
             si = self._sensor_index[sensor.id]
             bit = np.uint64(1 << si)
             seen = (c["smask"] & bit) != 0
-            if sensor.type in cfg.shared_visibility:
+            if self._shares[si]:
                 # (only tracks that no range-measuring sensor has detected: those are located
                 # by their radar / ADS-B reports, whatever bearings of neighbours they took)
                 passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
