@@ -112,8 +112,8 @@ class Sensor:
         at r_half; the fall-off is nearly 0 beyond max range, so its expectation already
         holds the cut, and a product would count the cut twice). At sigma 0 the range cut
         is a step. Within 0.015 of the exact expectation at sigmas up to four times the
-        fall-off scale (tests/test_sensor_falloff.py). -inf where P_D is 0. ``range_cut=False``: the fall-off alone
-        (0 for a sensor without one).
+        fall-off scale (tests/test_sensor_falloff.py). -inf where P_D is 0.
+        ``range_cut=False``: the fall-off alone (0 for a sensor without one).
         """
         from scipy.special import log_ndtr
 

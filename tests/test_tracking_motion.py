@@ -189,6 +189,8 @@ def test_a_hover_ends_in_an_acceleration():
     assert cfg.exits == ((0.0, 1.0), (1.0, 0.0))
     with pytest.raises(ValueError, match="exits"):
         ModeSet((ConstantVelocity(), NearHover()), exits=((0.5, 0.5), (1.0, 0.0)))
+    with pytest.raises(ValueError, match="not both"):
+        ModeSet((ConstantVelocity(), NearHover()), matrix=((0.9, 0.1), (0.2, 0.8)), exits=((0, 1), (1, 0)))
     with pytest.raises(ValueError, match="hover_exit_manoeuvre"):
         default_mode_set(hover_exit_manoeuvre=1.5)
 

@@ -405,6 +405,8 @@ class ModeSet:
             if Pi.shape != (M, M) or np.any(Pi < 0) or not np.allclose(Pi.sum(1), 1.0):
                 raise ValueError(f"matrix must be a row-stochastic ({M}, {M}) array, got {Pi.tolist()}")
         if self.exits is not None:
+            if self.matrix is not None:
+                raise ValueError("give a fixed matrix or exits (where sojourns end), not both")
             E = np.asarray(self.exits, dtype=float)
             if (E.shape != (M, M) or np.any(E < 0) or np.any(np.diag(E) != 0)
                     or (M > 1 and not np.allclose(E.sum(1), 1.0))):
