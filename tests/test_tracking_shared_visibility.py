@@ -30,6 +30,12 @@ def _site():
                                      max_range_m=2500.0, scan_period_s=0.5) for i, p in RF))
 
 
+def _rf_bearings(target, k, t, rng):
+    """Scan k of rf1-rf3: each one's noisy bearing of the target, 10 ms apart."""
+    return [Detection(t=t + 0.01 * j, sensor=i, id=f"{i}-{k}", az_deg=_az_deg(target, p) + rng.normal(0.0, 1.5))
+            for j, (i, p) in enumerate(RF[:3])]
+
+
 def _run(shared, miss_run_prob=0.0):
     """rf1-rf3 report the target every scan; rf4 reports only a bearing 150 deg away from it."""
     tr = Tracker(_site(), shared_visibility=shared, delete={"miss_run_prob": miss_run_prob})
@@ -37,8 +43,7 @@ def _run(shared, miss_run_prob=0.0):
     snaps = []
     for k in range(30):
         t = 0.5 * k
-        dets = [Detection(t=t + 0.01 * j, sensor=i, id=f"{i}-{k}", az_deg=_az_deg(TARGET, p) + rng.normal(0.0, 1.5))
-                for j, (i, p) in enumerate(RF[:3])]
+        dets = _rf_bearings(TARGET, k, t, rng)
         dets.append(Detection(t=t + 0.04, sensor="rf4", id=f"rf4-{k}",
                               az_deg=(_az_deg(TARGET, RF[3][1]) + 150.0) % 360.0))
         snaps += tr.process(dets)
@@ -95,13 +100,12 @@ def _acoustic_run(ac2_half_range_m, shared=("rf", "acoustic")):
                 for i, p in ac]
     tr = Tracker(Site(sensors=tuple(sensors)), shared_visibility=shared, delete={"miss_run_prob": 0.0})
     rng = np.random.default_rng(4)
+    d = target - np.asarray(ac[0][1])
+    el = float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
     snaps = []
     for k in range(30):
         t = 0.5 * k
-        dets = [Detection(t=t + 0.01 * j, sensor=i, id=f"{i}-{k}", az_deg=_az_deg(target, p) + rng.normal(0.0, 1.5))
-                for j, (i, p) in enumerate(RF[:3])]
-        d = target - np.asarray(ac[0][1])
-        el = float(np.degrees(np.arctan2(d[2], np.hypot(d[0], d[1]))))
+        dets = _rf_bearings(target, k, t, rng)
         dets.append(Detection(t=t + 0.03, sensor="ac1", id=f"ac1-{k}", az_deg=_az_deg(target, ac[0][1]) + rng.normal(0.0, 2.0),
                               el_deg=el + rng.normal(0.0, 3.0)))
         dets.append(Detection(t=t + 0.04, sensor="ac2", id=f"ac2-{k}", az_deg=(_az_deg(target, ac[1][1]) + 150.0) % 360.0,

@@ -270,7 +270,7 @@ class Tracker:
         # heard say nothing unless the reach is stated.
         self._shares = np.array([s.type in cfg.shared_visibility and (s.type != "acoustic" or s.pd_half_range_m is not None)
                                  for s in site.sensors], bool)
-        self._type_bits = {typ: sum(1 << i for i, s in enumerate(site.sensors) if s.type == typ and self._shares[i])
+        self._share_type_bits = {typ: sum(1 << i for i, s in enumerate(site.sensors) if s.type == typ and self._shares[i])
                            for typ in {s.type for s in site.sensors}}
         # Sensors whose reports carry height information (elevation, range or position).
         self._height_bits = sum(1 << i for i, s in enumerate(site.sensors)
@@ -747,7 +747,7 @@ class Tracker:
                 # (only tracks that no range-measuring sensor has detected: those are located
                 # by their radar / ADS-B reports, whatever bearings of neighbours they took)
                 passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
-                seen |= passive_only & ((c["smask"] & np.uint64(self._type_bits[sensor.type])) != 0)
+                seen |= passive_only & ((c["smask"] & np.uint64(self._share_type_bits[sensor.type])) != 0)
             opp = ((covered & ~shadowed) & seen) | hit
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
