@@ -27,10 +27,14 @@ Rules (all configurable in :class:`~droneshield.tracking.config.TrackerConfig`):
   ``llr_floor`` (no more likely a target than clutter), or when its
   horizontal position sigma exceeds ``max_position_sigma_m`` (any track).
 
-Opportunities: only a sensor that has detected the track before can miss it,
-and not while a detection in the track's gate went to a neighbouring track
-(closely spaced targets); so a sensor that cannot see a target, or is silent,
-neither confirms nor deletes it.
+Opportunities: only a sensor that has detected the track before can miss it
+(for the types in ``TrackerConfig.shared_visibility``, any sensor of that type
+covering a passive-only track that one of them detected), so a sensor that
+cannot see a target, or is silent, neither confirms nor deletes it. A track
+whose gated detections all went to other tracks has been missed: the sensors
+resolve targets, one report each (only the members of a range-parameterised
+group, which share their sensor's bearings by design, are exempt; see
+``Tracker._scan_update``).
 """
 from __future__ import annotations
 
