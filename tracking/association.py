@@ -231,7 +231,8 @@ class JPDA:
         ti, tinv = np.unique(pt, return_inverse=True)
         di, dinv = np.unique(pd, return_inverse=True)
         deg = np.bincount(tinv, minlength=len(ti))
-        if float(np.prod(deg + 1.0)) > self.max_events:
+        # (the event count bound prod(deg + 1), compared in logs: it overflows for large clusters)
+        if float(np.sum(np.log1p(deg))) > np.log(self.max_events):
             W = np.bincount(tinv, weights=w, minlength=len(ti))
             V = np.bincount(dinv, weights=w, minlength=len(di))
             return w / (W[tinv] + V[dinv] - w + 1.0)

@@ -244,7 +244,14 @@ class TrackerConfig:
     visibility of a target is the target's (an RF link, a drone's sound: every
     such sensor covering a passive-only track that one of them detected counts
     its misses; an acoustic array only where its site entry states its reach,
-    ``pd_half_range_m``); ``timing_window`` number of
+    ``pd_half_range_m``); ``located_bearings`` the associator (name, dict or
+    object; None: the configured ``associator``) of the reports of the
+    ``soft_association`` sensor types (default RF direction finders; acoustic arrays
+    may be added, see docs/tracker.md "Bearings on located tracks") on tracks
+    a range-measuring sensor (radar, ADS-B) has detected: JPDA (default, pairs of
+    origin probability under 0.05 dropped) updates each such track with every gated bearing weighted by its marginal
+    origin probability, since inside a formation a bearing's origin is decided by
+    the noise (see ``Tracker._associate``); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
@@ -275,6 +282,10 @@ class TrackerConfig:
     gate_coverage: bool = True
     coverage_pd: bool = True
     shared_visibility: Tuple[str, ...] = ("rf", "acoustic")
+    soft_association: Tuple[str, ...] = ("rf",)
+    # (min_weight: a pair whose origin probability is under 5 % moves the mixture by less
+    # than 5 % of its innovation; not worth the filter update every kept pair costs)
+    located_bearings: Any = field(default_factory=lambda: {"name": "jpda", "min_weight": 0.05})
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
@@ -313,6 +324,11 @@ class TrackerConfig:
             problems.append(f"shared_visibility must be a list of sensor types among {sorted(known_types)}, got {sv!r}")
         else:
             object.__setattr__(self, "shared_visibility", tuple(sv or ()))
+        sa = self.soft_association
+        if isinstance(sa, str) or not all(isinstance(x, str) and x in known_types for x in (sa or ())):
+            problems.append(f"soft_association must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
+        else:
+            object.__setattr__(self, "soft_association", tuple(sa or ()))
         if self.report_coasting not in (True, False, "range"):
             problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
         if self.init["gated_birth"] not in ("never", "resolved"):

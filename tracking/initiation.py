@@ -592,15 +592,18 @@ class AutoInitiator:
             has_el = bool(np.isfinite(allb.el[idx]).any())
             x0 = np.concatenate([pts[c], np.zeros(3)])
             try:
-                x, P, cost, dof = triangulate(
-                    self.site,
-                    dets,
-                    t_s,
-                    x0=x0,
-                    velocity_sigma_mps=p["velocity_sigma_mps"],
-                    velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
-                    height_prior=None if has_el else (p["height_prior_m"], p["height_sigma_m"]),
-                )
+                # (a candidate whose Gauss-Newton iterate runs off to infinity overflows on the
+                # way; its non-finite result is rejected below)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    x, P, cost, dof = triangulate(
+                        self.site,
+                        dets,
+                        t_s,
+                        x0=x0,
+                        velocity_sigma_mps=p["velocity_sigma_mps"],
+                        velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
+                        height_prior=None if has_el else (p["height_prior_m"], p["height_sigma_m"]),
+                    )
             except np.linalg.LinAlgError:
                 self.stats["rejected_tuples"] += 1
                 continue

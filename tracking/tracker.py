@@ -228,13 +228,23 @@ def _gauss_mixture(xs: np.ndarray, Ps: np.ndarray, w: np.ndarray, owner: np.ndar
     tot = np.bincount(owner, weights=w, minlength=n)
     wn = w / tot[owner]
     flat = xs.reshape(len(xs), -1)
-    mean = np.zeros((n, flat.shape[1]))
-    np.add.at(mean, owner, wn[:, None] * flat)
-    mean = mean.reshape((n,) + xs.shape[1:])
+    # Group sums by sorting the components by owner (np.add.at is slow on wide rows);
+    # reduceat needs every group to hold a component (each track's miss term does).
+    order = np.argsort(owner, kind="stable")
+    starts = np.searchsorted(owner[order], np.arange(n))
+    dense = n > 0 and bool(np.all(np.bincount(owner, minlength=n) > 0))
+
+    def group_sum(a):
+        if dense:
+            return np.add.reduceat(a[order], starts, axis=0)
+        out = np.zeros((n,) + a.shape[1:])
+        np.add.at(out, owner, a)
+        return out
+
+    mean = group_sum(wn[:, None] * flat).reshape((n,) + xs.shape[1:])
     dx = xs - mean[owner]
     spread = dx[..., :, None] * dx[..., None, :]
-    Pm = np.zeros((n,) + Ps.shape[1:])
-    np.add.at(Pm, owner, wn.reshape((-1,) + (1,) * (Ps.ndim - 1)) * (Ps + spread))
+    Pm = group_sum(wn.reshape((-1,) + (1,) * (Ps.ndim - 1)) * (Ps + spread))
     return mean, 0.5 * (Pm + np.swapaxes(Pm, -1, -2))
 
 
@@ -280,6 +290,10 @@ class Tracker:
         self.motion = resolve("motion", cfg.motion)
         self.filter = resolve("filter", cfg.filter)
         self.associator = resolve("associator", cfg.associator)
+        # Reports of sensors that measure no range, on tracks a range-measuring sensor
+        # locates: associated softly (see _associate).
+        self._located_associator = (resolve("associator", cfg.located_bearings)
+                                    if cfg.located_bearings not in (None, False) else None)
         self._est = _Estimator(self.motion, self.filter)
         # The IMM mode of largest process noise over 1 s (the manoeuvre mode), which the
         # formation pseudo-measurement leaves free (see _formation_velocity).
@@ -678,7 +692,7 @@ class Tracker:
             normal = c["group"] < 0
             sel = normal[pt]
             problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd, log_clutter, x6)
-            assignment: Assignment = self.associator.associate(problem)
+            assignment: Assignment = self._associate(sensor, problem)
             used_det |= assignment.associated_detections(M)
             # A detection inside a confirmed track's gate that the track did not take is
             # most likely a second report of it (unresolved targets, multipath): not a new target.
@@ -806,6 +820,44 @@ class Tracker:
                 born = []
             if born:
                 self._add_tracks(born)
+
+    def _associate(self, sensor, problem: AssociationProblem) -> Assignment:
+        r"""The scan's assignment: the configured associator, except for the reports of a
+        direction finder (``config.soft_association``, default RF) on tracks that a
+        range-measuring sensor (radar, ADS-B) has detected.
+
+        A bearing of 2 deg is 14-24 m across at 400-700 m; the members of a formation 20-30
+        m apart sit inside each other's bearing gates with likelihoods a fraction of a
+        sigma apart, so which member's track a hard assignment gives a bearing to is
+        decided by the noise, and every bearing given to the wrong member pulls its track
+        by its gain times 1-2 sigma. Such a report's origin is uncertain, and the
+        update that holds that uncertainty is the mixture over origins
+        (``config.located_bearings``, default JPDA: each located track is updated with
+        the marginal probability of each report, :meth:`_mixture_update`). The radar's
+        reports, which fix the tracks, stay with the configured associator. Measured on
+        ``crossing-wedge`` seeds 2 / 4 / 6 (docs/tracker.md, "Bearings on located tracks"):
+        with hard-assigned bearings the tracks were worse than with no RF sensor at all.
+        Passive-only tracks (no range-measuring hit) keep the configured associator:
+        there the bearings are what locates them. Located pairs are associated first;
+        a report whose marginal weight on located tracks is at least one half is then no
+        longer offered to the other tracks.
+        """
+        if (self._located_associator is None or sensor.type not in self.config.soft_association
+                or not self._localising_bits or len(problem.pair_track) == 0):
+            return self.associator.associate(problem)
+        located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
+        lp = located[problem.pair_track]
+        if not lp.any():
+            return self.associator.associate(problem)
+        a_loc = self._located_associator.associate(_sub_problem(problem, lp))
+        taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
+        rest = ~lp & ~taken[problem.pair_det]
+        if not rest.any():
+            return a_loc
+        a_rest = self.associator.associate(_sub_problem(problem, rest))
+        return Assignment(np.concatenate([a_loc.track, a_rest.track]).astype(np.int64),
+                          np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
+                          np.concatenate([a_loc.weight, a_rest.weight]))
 
     def _cohort_velocity(self, t: float, sensor, dets):
         r"""Common velocity of a cohort of tracks whose velocities are still the prior (in place).
@@ -1898,6 +1950,13 @@ class Tracker:
                 extra={"score": llr[n]},
             ))
         return out
+
+
+def _sub_problem(problem: AssociationProblem, keep: np.ndarray) -> AssociationProblem:
+    """The association problem restricted to the gated pairs ``keep`` (bool over pairs)."""
+    return AssociationProblem(problem.n_tracks, problem.n_detections, problem.pair_track[keep],
+                              problem.pair_det[keep], problem.log_lik[keep], problem.nis[keep],
+                              problem.log_pd, problem.log_clutter, problem.track_positions)
 
 
 def _horizontal_var_max(P6: np.ndarray) -> np.ndarray:

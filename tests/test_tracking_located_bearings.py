@@ -1,0 +1,110 @@
+"""Bearings on radar-located tracks are associated by their origin probabilities (config.located_bearings).
+
+Frame: ENU metres about the site origin; the radar at the origin, direction finders
+a few hundred metres away (tests/_tracking_helpers.py).
+"""
+import numpy as np
+import pytest
+from _tracking_helpers import by_time, observe, passive_site, radar, rf, simulate
+from droneshield.core.types import Detection, Sensor, Site
+from droneshield.tracking import Tracker
+
+
+def _two_located_tracks(**config):
+    # Two drones 12 m apart (across the RF sensor's line of sight), hovering 500 m from an
+    # RF direction finder whose 2 deg sigma is 17 m there; the radar locates both.
+    site = Site(sensors=(radar(pd=1.0), rf("rf1", (400.0, -500.0, 2.0), sigma=2.0, pd=1.0)))
+    targets = [((400.0, 0.0, 100.0), (0.0, 0.0, 0.0)), ((412.0, 0.0, 100.0), (0.0, 0.0, 0.0))]
+    dets = [d for d in simulate(site, targets, 6.0, offsets=[0.0, 0.5], seed=4) if d.sensor == "r1"]
+    tracker = Tracker(site, motion="cv", **config)
+    for batch in by_time(dets):
+        tracker.process(batch)
+    return site, tracker
+
+
+def _positions(tracker, t):
+    # every track's position predicted to t (s), in track order
+    return np.array([s.position for s in sorted(tracker.tracks("confirmed", t_s=t), key=lambda s: s.track)])
+
+
+def _bearing_between(site, t):
+    # One RF report from the midpoint of the two drones, without noise.
+    fields = observe(site.sensors[1], np.array([406.0, 0.0, 100.0]), np.zeros(3), t, np.random.default_rng(0), noise=False)
+    return [Detection(t=t, sensor="rf1", id="b", **fields)]
+
+
+def test_an_ambiguous_bearing_updates_both_located_tracks_by_its_origin_probabilities():
+    site, tracker = _two_located_tracks()
+    assert len(tracker.tracks("confirmed")) == 2
+    before = _positions(tracker, 6.2)
+    tracker.process(_bearing_between(site, 6.2))
+    moved = np.linalg.norm(_positions(tracker, 6.2) - before, axis=1)
+    # both tracks take a share of the report: each moves, neither by a full update
+    assert np.all(moved > 0.05), moved
+    # the hard assignment (the configured GNN) gives it to one track only
+    site, hard = _two_located_tracks(located_bearings=None)
+    before = _positions(hard, 6.2)
+    hard.process(_bearing_between(site, 6.2))
+    moved_hard = np.linalg.norm(_positions(hard, 6.2) - before, axis=1)
+    assert np.sum(moved_hard > 1e-9) == 1
+    # the share of each is less than the one full update the GNN gave
+    assert np.max(moved) < np.max(moved_hard)
+
+
+def test_passive_only_tracks_keep_the_configured_associator():
+    # No sensor measures range: no track is located, and the result is exactly the
+    # configured associator's with or without the rule.
+    site = passive_site()
+    targets = [((700.0, 500.0, 80.0), (5.0, 0.0, 0.0)), ((730.0, 520.0, 80.0), (5.0, 0.0, 0.0))]
+    dets = simulate(site, targets, 15.0, period_s=0.5, seed=2)
+    runs = []
+    for cfg in ({}, {"located_bearings": None}):
+        tracker = Tracker(site, **cfg)
+        out = []
+        for batch in by_time(dets):
+            out.extend(tracker.process(batch))
+        runs.append([(s.track, s.t, s.position) for s in out])
+    assert len(runs[0]) > 0
+    assert runs[0] == runs[1]
+
+
+def _formation_rmse(seed, **config):
+    # Three drones abreast 15 m apart at 10 m/s, 450-650 m from two RF direction finders
+    # (2 deg) and a 1 Hz radar (1 deg, 5 m; 12 m across at 700 m): the bearings of
+    # neighbours sit inside each other's gates.
+    rad = Site(sensors=(Sensor("r1", "radar", (0.0, -400.0, 8.0), sigma_az_deg=1.0, sigma_el_deg=1.0,
+                               sigma_range_m=5.0, p_detect=0.9, max_range_m=3000.0),))
+    dfs = Site(sensors=(rf("rf1", (-300.0, -300.0, 2.0), sigma=2.0, pd=0.9),
+                        rf("rf2", (300.0, -300.0, 2.0), sigma=2.0, pd=0.9)))
+    site = Site(sensors=rad.sensors + dfs.sensors)
+    v = np.array([10.0, 0.0, 0.0])
+    p0 = [np.array([-150.0, 350.0 + 15.0 * k, 90.0]) for k in range(3)]
+    targets = [(p, v) for p in p0]
+    dets = sorted(simulate(rad, targets, 30.0, period_s=1.0, seed=seed)
+                  + simulate(dfs, targets, 30.0, period_s=0.5, seed=seed + 100), key=lambda d: (d.t, d.sensor))
+    tracker = Tracker(site, **config)
+    err = []
+    for batch in by_time(dets):
+        for s in tracker.process(batch):
+            if s.t < 10.0 or s.status != "confirmed":
+                continue
+            truth = np.array([p + v * s.t for p in p0])
+            err.append(np.min(np.linalg.norm(truth - np.array(s.position), axis=1)))
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def test_a_formation_is_located_better_with_bearings_shared_by_origin_probability():
+    soft = [_formation_rmse(sd) for sd in (1, 2, 3)]
+    hard = [_formation_rmse(sd, located_bearings=None) for sd in (1, 2, 3)]
+    assert np.mean(soft) < np.mean(hard), (soft, hard)
+
+
+def test_located_bearing_config_is_validated():
+    site = Site(sensors=(radar(),))
+    with pytest.raises(ValueError, match="soft_association"):
+        Tracker(site, soft_association="rf")
+    with pytest.raises(ValueError, match="soft_association"):
+        Tracker(site, soft_association=["sonar"])
+    with pytest.raises(ValueError):
+        Tracker(site, located_bearings="no-such-associator")
+    assert Tracker(site, soft_association=[]).config.soft_association == ()
