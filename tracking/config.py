@@ -249,9 +249,10 @@ class TrackerConfig:
     ``soft_association`` sensor types (default RF direction finders; acoustic arrays
     may be added, see docs/tracker.md "Bearings on located tracks") on tracks
     a range-measuring sensor (radar, ADS-B) has detected: JPDA (default, pairs of
-    origin probability under 0.05 dropped) updates each such track with every gated bearing weighted by its marginal
-    origin probability, since inside a formation a bearing's origin is decided by
-    the noise (see ``Tracker._associate``); ``timing_window`` number of
+    origin probability under 0.05 dropped) updates each such track with every
+    gated bearing weighted by its marginal origin probability, since inside a
+    formation a bearing's origin is decided by the noise (see
+    ``Tracker._associate``); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
