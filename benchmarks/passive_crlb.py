@@ -36,6 +36,14 @@ For each seed of the simulator's ``passive-only`` scenario:
   estimate: az-only bearings from 2 km have tens of metres of cross-range
   error); the floor is every latency <= 10 s. Also reported with the strict
   definition (first CLEAR-MOT match within the 50 m cutoff);
+  ``localisable_s`` / ``confirm_latency_after_localisable_s`` (a diagnostic,
+  not the floor): the first time after the entry at which the largest axis
+  of the drone's horizontal posterior CRLB is within the horizontal sigma a
+  confirmed track must have (``confirm.max_position_sigma_m``, else
+  ``delete.max_position_sigma_m``, 80 m), and the latency counted from
+  there. A drone that enters coverage 2 km out, seen by the RF azimuths
+  alone, is not localisable to 80 m for its first 15-20 s by any estimator;
+  the floor's latency then measures the geometry, this one the tracker;
 * false tracks per scan: confirmed tracks matched to no truth, averaged over
   the evaluation steps (10 Hz truth grid); the floor is <= 0.1.
   ``false_tracks_per_step_latency_gate`` (the floor's figure) matches with
@@ -98,7 +106,23 @@ def pcrlb_along_truth(site, detections, table, q_mps2: float):
             continue
         idx = np.flatnonzero(ok)
         res = posterior_crlb(site, rt[idx], X[idx], q_mps2, sensor_of_row=[rs[i] for i in idx])
-        out[oid] = (res.t_s, res.rmse_pos_m, np.sqrt(np.trace(res.covariance[:, :2, :2], axis1=1, axis2=2)))
+        h = res.covariance[:, :2, :2]
+        out[oid] = (res.t_s, res.rmse_pos_m, np.sqrt(np.trace(h, axis1=1, axis2=2)),
+                    np.sqrt(np.linalg.eigvalsh(h)[:, -1]))
+    return out
+
+
+def localisable_s(pc, entry, sigma_m: float):
+    """Per drone, the first time at or after its coverage entry at which the geometry could locate it as well
+    as the tracker requires of a confirmed track: the largest axis of its horizontal posterior CRLB (every
+    report of every sensor since the start, along its true path) at most ``sigma_m`` (None: never)."""
+    out = {}
+    for oid, t_in in entry.items():
+        if t_in is None or oid not in pc:
+            continue
+        tb, _, _, big = pc[oid]
+        ok = np.flatnonzero((tb >= t_in - 1e-9) & (big <= sigma_m))
+        out[oid] = float(tb[ok[0]]) if ok.size else None
     return out
 
 
@@ -123,7 +147,7 @@ def far_snapshots(table, tracks, cutoff_m: float, gate_m: float, pc):
         oid = table.ids[j[k]]
         if oid not in pc:
             continue
-        tb, _, bh = pc[oid]
+        tb, _, bh = pc[oid][:3]
         bounds.append(bh[max(int(np.searchsorted(tb, t[k] + 1e-9)) - 1, 0)])
     return {"n": int(off.sum()), "share": float(off.sum() / max(int(near.sum()), 1)),
             "horizontal_pcrlb_m_median": float(np.median(bounds)) if bounds else None,
@@ -167,7 +191,7 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
     pc = pcrlb_along_truth(sc.site, sc.detections, table, q_mps2)
     pcb = []
     for t, oid, *_ in m:
-        tb, b, _ = pc[oid]
+        tb, b = pc[oid][:2]
         k = max(int(np.searchsorted(tb, t + 1e-9)) - 1, 0)
         pcb.append(b[k])
     pcb = np.asarray(pcb)
@@ -182,6 +206,19 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         lat[oid] = None if t_first is None else max(0.0, t_first - t_in)
         t_match = scores.first_match_t.get(oid)
         lat_strict[oid] = None if t_match is None else max(0.0, t_match - t_in)
+    # Diagnostic beside the floor (which counts from the coverage entry): the latency from the moment the
+    # geometry first allows the horizontal sigma a confirmed track must have (confirm / delete
+    # max_position_sigma_m), since before it no estimator can locate the drone that well.
+    from droneshield.tracking.config import load_tracker_config
+
+    tc = load_tracker_config(None)
+    sigma_conf = tc.confirm["max_position_sigma_m"] or tc.delete["max_position_sigma_m"]
+    loc = localisable_s(pc, entry, float(sigma_conf))
+    lat_loc = {}
+    for oid, t_loc in loc.items():
+        t_first = near.get(oid)
+        if t_loc is not None:
+            lat_loc[oid] = None if t_first is None else max(0.0, t_first - t_loc)
     never = [k for k, v in lat.items() if v is None]
     worst = max((v for v in lat.values() if v is not None), default=None)
     worst_strict = None if any(v is None for v in lat_strict.values()) else max(lat_strict.values(), default=None)
@@ -204,6 +241,10 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         "confirm_latency_clear_mot_s": lat_strict,
         "confirm_latency_clear_mot_max_s": worst_strict,
         "never_confirmed": never,
+        "localisable_sigma_m": float(sigma_conf),
+        "localisable_s": loc,
+        "confirm_latency_after_localisable_s": lat_loc,
+        "confirm_latency_after_localisable_max_s": max((v for v in lat_loc.values() if v is not None), default=None),
         "time_per_scan": C.timing_summary(ours.scan_times_s),
         "stats": ours.stats,
     }

@@ -77,6 +77,13 @@ def test_bench_smoke_passive_crlb_reports_the_bound_and_latency(capsys):
     assert clo <= lo and chi_ >= hi
     # a wider match gate can only match more tracks: fewer (or as many) false ones
     assert run["false_tracks_per_step_latency_gate"] <= run["false_tracks_per_step"] + 1e-12
+    # a drone is localisable (its horizontal posterior bound within the confirmation sigma) no earlier than it
+    # enters coverage, so the latency counted from there is at most the one counted from the entry
+    assert run["localisable_sigma_m"] > 0
+    assert set(run["confirm_latency_after_localisable_s"]) <= set(run["localisable_s"])
+    for oid, after in run["confirm_latency_after_localisable_s"].items():
+        if after is not None:
+            assert after <= run["confirm_latency_s"][oid] + 1e-9
     assert set(res["acceptance"]) == {"every_drone_confirmed_within_10s", "every_drone_matched_within_10s_at_cutoff",
                                       "false_tracks_per_scan_le_0.1", "false_tracks_per_scan_le_0.1_at_cutoff",
                                       "rmse_below_single_scan_crlb", "nees_inside_95_interval",
