@@ -70,6 +70,17 @@ def test_smooth_reports_bad_lines_and_missing_ids_but_writes_everything(tmp_path
     assert len(formats.read_tracks(tmp_path / "sm.jsonl").records) == len(rows)
 
 
+def test_smooth_counts_a_line_with_several_problems_once(tmp_path, capsys):
+    _files(tmp_path)
+    with open(tmp_path / "det.jsonl", "a") as f:
+        f.write('{"t": "soon", "sensor": "rf1"}\n')  # a time that is not a number and no measurement
+    rc = main(["smooth", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
+               "--tracks", str(tmp_path / "tracks.jsonl"), "--out", str(tmp_path / "sm.jsonl")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1
+    assert sum(ln.startswith(str(tmp_path / "det.jsonl") + ":") for ln in err) >= 2
+    assert json.loads(err[-1].split(": ", 1)[1])["bad_lines"] == 1
+
 def test_calibrate_prints_one_json_object_and_writes_a_corrected_site(tmp_path, capsys):
     _files(tmp_path, bias={"rf2": 2.0}, seed=4)
     rc = main(["calibrate", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),

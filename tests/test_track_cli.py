@@ -56,3 +56,21 @@ def test_track_cli_reports_bad_lines_and_exits_1(tmp_path, monkeypatch, capsys):
     assert rc == 1
     assert f"{det_path}:4:" in err  # file:line of the bad line
     assert formats.read_tracks(str(out_path)).records  # the rest was tracked
+
+
+def test_track_cli_counts_a_line_with_several_problems_once(tmp_path, capsys):
+    site_path, text, _ = _files(tmp_path)
+    lines = text.splitlines()
+    # line 3: a time that is not a number *and* no measurement (two problems); line 6: not JSON
+    lines.insert(2, '{"t": "abc", "sensor": "r1"}')
+    lines.insert(5, "not json")
+    det_path = tmp_path / "d.jsonl"
+    det_path.write_text("\n".join(lines) + "\n")
+    rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(tmp_path / "t.jsonl")])
+    _, err = capsys.readouterr()
+    assert rc == 1
+    reported = [ln for ln in err.splitlines() if ln.startswith(f"{det_path}:")]
+    assert {ln.split(":")[1] for ln in reported} == {"3", "6"}
+    summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
+    assert summary["bad_lines"] == 2
+    assert summary["format_issues"] == len(reported) > 2

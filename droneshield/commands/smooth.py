@@ -87,19 +87,19 @@ def read_inputs(args, need_tracks: bool = True):
     from droneshield.core import formats
 
     site = formats.read_site(args.site)
-    bad = 0
+    bad = set()  # (file, line): a line with several problems is one bad line
     dr = formats.read_detections(args.detections, site=site)
     for issue in dr.issues:
         print(str(issue), file=sys.stderr)
-    bad += len(dr.issues)
+        bad.add((issue.file, issue.line))
     tracks = []
     if need_tracks:
         tr = formats.read_tracks(args.tracks, site=site)
         for issue in tr.issues:
             print(str(issue), file=sys.stderr)
-        bad += len(tr.issues)
+            bad.add((issue.file, issue.line))
         tracks = tr.records
-    return site, dr.records, tracks, bad
+    return site, dr.records, tracks, len(bad)
 
 
 def _check(args):

@@ -45,9 +45,12 @@ def _batches(items, stats):
     """Group the reader's stream into small batches; FormatIssues are reported and counted."""
     batch, t0 = [], None
     for item in items:
-        if not hasattr(item, "sensor"):  # a FormatIssue
+        if not hasattr(item, "sensor"):  # a FormatIssue; a line's several issues come one after another
             print(str(item), file=sys.stderr)
-            stats["bad_lines"] += 1
+            stats["format_issues"] += 1
+            if (item.file, item.line) != stats["last_bad"]:
+                stats["last_bad"] = (item.file, item.line)
+                stats["bad_lines"] += 1
             continue
         t = item.t
         if batch and (len(batch) >= _BATCH_MAX or t0 is None or abs(t - t0) > _BATCH_SPAN_S):
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     site = formats.read_site(args.site)  # FormatError (ValueError) -> one clear line, exit 1
     tracker = Tracker(site, args.config)
-    stats = {"bad_lines": 0, "written": 0}
+    stats = {"bad_lines": 0, "format_issues": 0, "last_bad": None, "written": 0}
     source = "<stdin>" if args.detections == "-" else args.detections
     with contextlib.ExitStack() as stack:
         src = sys.stdin if args.detections == "-" else stack.enter_context(open(args.detections, encoding="utf-8"))
@@ -98,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
         rejected = {k: v for k, v in tracker.stats.items() if k in REJECT_REASONS and v}
         summary = {
             "bad_lines": stats["bad_lines"],
+            "format_issues": stats["format_issues"],
             "detections": tracker.stats["detections"],
             "rejected": rejected,
             "out_of_sequence": tracker.stats["out_of_sequence"],
