@@ -43,31 +43,33 @@ def test_track_cli_reads_stdin_and_writes_stdout(tmp_path, monkeypatch, capsys):
     assert summary["snapshots_written"] == len(rows) and summary["bad_lines"] == 0
 
 
-def test_track_cli_reports_bad_lines_and_exits_1(tmp_path, monkeypatch, capsys):
+def _track_with_lines_inserted(tmp_path, capsys, inserts):
+    """`droneshield track` on the small recording with ``inserts`` ((index, text) in order) put into its
+    lines; returns the exit code, stderr and the detections' and tracks' paths."""
     site_path, text, _ = _files(tmp_path)
     lines = text.splitlines()
-    lines.insert(3, '{"t": 0.5, "sensor": "r1", "az_deg": "north"}')
-    lines.insert(5, '{"t": 0.6, "sensor": "nope", "az_deg": 10, "el_deg": 1, "range_m": 100}')
+    for at, line in inserts:
+        lines.insert(at, line)
     det_path = tmp_path / "d.jsonl"
     det_path.write_text("\n".join(lines) + "\n")
     out_path = tmp_path / "tracks.jsonl"
     rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(out_path)])
-    _, err = capsys.readouterr()
+    return rc, capsys.readouterr().err, det_path, out_path
+
+
+def test_track_cli_reports_bad_lines_and_exits_1(tmp_path, capsys):
+    rc, err, det_path, out_path = _track_with_lines_inserted(tmp_path, capsys, [
+        (3, '{"t": 0.5, "sensor": "r1", "az_deg": "north"}'),
+        (5, '{"t": 0.6, "sensor": "nope", "az_deg": 10, "el_deg": 1, "range_m": 100}')])
     assert rc == 1
     assert f"{det_path}:4:" in err  # file:line of the bad line
     assert formats.read_tracks(str(out_path)).records  # the rest was tracked
 
 
 def test_track_cli_counts_a_line_with_several_problems_once(tmp_path, capsys):
-    site_path, text, _ = _files(tmp_path)
-    lines = text.splitlines()
     # line 3: a time that is not a number *and* no measurement (two problems); line 6: not JSON
-    lines.insert(2, '{"t": "abc", "sensor": "r1"}')
-    lines.insert(5, "not json")
-    det_path = tmp_path / "d.jsonl"
-    det_path.write_text("\n".join(lines) + "\n")
-    rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(tmp_path / "t.jsonl")])
-    _, err = capsys.readouterr()
+    rc, err, det_path, _ = _track_with_lines_inserted(tmp_path, capsys, [(2, '{"t": "abc", "sensor": "r1"}'),
+                                                                         (5, "not json")])
     assert rc == 1
     reported = [ln for ln in err.splitlines() if ln.startswith(f"{det_path}:")]
     assert {ln.split(":")[1] for ln in reported} == {"3", "6"}
