@@ -81,6 +81,7 @@ def test_smooth_counts_a_line_with_several_problems_once(tmp_path, capsys):
     assert sum(ln.startswith(str(tmp_path / "det.jsonl") + ":") for ln in err) >= 2
     assert json.loads(err[-1].split(": ", 1)[1])["bad_lines"] == 1
 
+
 def test_calibrate_prints_one_json_object_and_writes_a_corrected_site(tmp_path, capsys):
     _files(tmp_path, bias={"rf2": 2.0}, seed=4)
     rc = main(["calibrate", "--site", str(tmp_path / "site.json"), "--detections", str(tmp_path / "det.jsonl"),
