@@ -63,6 +63,11 @@ class Sensor:
     ``p_detect`` at ``pd_half_range_m`` with scale ``pd_falloff_m`` (default 0.1 x
     ``pd_half_range_m``): ``p_detect / (1 + exp((r - r_half) / falloff))``. See
     :meth:`log_detection_probability`.
+
+    Cameras: ``min_object_px`` is the smallest image width (px) of an object the
+    detector reports (default 2 px, about the Johnson criterion for detection);
+    an object of span L at depth Z along the optical axis spans ``fx L / Z`` px,
+    so a small drone far out is not seen at all, however long it is in view.
     """
 
     id: str
@@ -82,6 +87,7 @@ class Sensor:
     speed_of_sound_mps: float = 343.0
     pd_half_range_m: Optional[float] = None
     pd_falloff_m: Optional[float] = None
+    min_object_px: float = 2.0
     extra: Mapping[str, Any] = field(default_factory=dict, compare=False)
 
     @property

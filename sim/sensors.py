@@ -209,7 +209,7 @@ def simulate_sensor(sensor: Sensor, traj, info: ObjectInfo, env: Environment, du
         w_px = K.fx * info.size_m[:, None] / np.maximum(depth, 1e-6)
         key = (env.time_of_day, env.weather)
         pd = sensor.p_detect * _VISUAL_PD[key] * (1.0 - OCCLUSION_P)
-        det = visible & inimg & (w_px >= 2.0) & (u < pd)
+        det = visible & inimg & (w_px >= float(sensor.min_object_px)) & (u < pd)
         mu = np.where(is_air, 0.9, np.where(is_bird, 0.7, 1.0)) * _VISUAL_MU[key]
     else:
         raise ValueError(f"sensor {sensor.id!r}: unknown type {typ!r}")

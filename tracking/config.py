@@ -38,6 +38,7 @@ __all__ = [
     "DEFAULT_CONFIRM",
     "DEFAULT_DELETE",
     "DEFAULT_INIT",
+    "DEFAULT_CAMERA_DETECTABILITY",
     "DEFAULT_VERTICAL_NOISE",
     "REGISTRY",
     "TrackerConfig",
@@ -187,6 +188,27 @@ DEFAULT_INIT: Mapping[str, Any] = {
 }
 
 
+DEFAULT_CAMERA_DETECTABILITY: Mapping[str, Any] = {
+    # Which tracks a camera can see at all (see Tracker._camera_visibility): a detector
+    # reports an object only when its image is at least the sensor's min_object_px wide,
+    # fx L / Z >= min_object_px for an object of span L (m) at depth Z (m). Each track
+    # carries, per camera, a posterior over its object's span on a log grid (prior
+    # log-uniform over [span_min_m, span_max_m]), updated by every scan that covered it
+    # (a hit: the object is big enough; a miss: likelier too small), and the camera's
+    # P_D for the track in association is p_detect x P(big enough | its scans). Without
+    # it a small drone far out, never detected, takes the camera's clutter in its gate:
+    # the camera's 0.1 deg pixels then pull the track onto the clutter's ray and shrink
+    # its covariance across it (docs/tracker.md, "What a camera can see").
+    "enabled": True,
+    # Span grid (m): from a small quadcopter's rotor to a light aircraft; log-spaced bins.
+    "span_min_m": 0.1,
+    "span_max_m": 20.0,
+    "bins": 24,
+    # Smoothing (in ln span) of the detector's width threshold, added in quadrature to the
+    # track's relative depth sigma: detectors do not cut at one exact width.
+    "softness": 0.1,
+}
+
 DEFAULT_VERTICAL_NOISE: Mapping[str, Any] = {
     # Per-track level of the vertical process noise (see Tracker._adapt_vertical_noise):
     # every motion mode's up-axis density is multiplied by a track's factor s, estimated
@@ -272,6 +294,7 @@ class TrackerConfig:
     delete: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_DELETE))
     init: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_INIT))
     vertical_noise: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_VERTICAL_NOISE))
+    camera_detectability: Mapping[str, Any] = field(default_factory=lambda: dict(DEFAULT_CAMERA_DETECTABILITY))
     lag_s: float = 2.0
     gate_probability: float = 0.999
     max_future_s: float = 30.0
@@ -295,7 +318,8 @@ class TrackerConfig:
 
     def __post_init__(self):
         for name, defaults in (("confirm", DEFAULT_CONFIRM), ("delete", DEFAULT_DELETE), ("init", DEFAULT_INIT),
-                               ("vertical_noise", DEFAULT_VERTICAL_NOISE)):
+                               ("vertical_noise", DEFAULT_VERTICAL_NOISE),
+                               ("camera_detectability", DEFAULT_CAMERA_DETECTABILITY)):
             given = dict(getattr(self, name) or {})
             unknown = sorted(set(given) - set(defaults))
             if unknown:
@@ -341,6 +365,11 @@ class TrackerConfig:
             problems.append(f"vertical_noise needs 0 < min_scale <= 1 <= max_scale, got {vn['min_scale']!r}, {vn['max_scale']!r}")
         if float(vn["gain"]) < 0.0 or float(vn["max_normalised_correction"]) <= 1.0:
             problems.append("vertical_noise.gain must be >= 0 and max_normalised_correction > 1")
+        cd = self.camera_detectability
+        if not (0.0 < float(cd["span_min_m"]) < float(cd["span_max_m"]) and int(cd["bins"]) >= 2
+                and float(cd["softness"]) > 0.0):
+            problems.append("camera_detectability needs 0 < span_min_m < span_max_m, bins >= 2 and softness > 0, got "
+                            f"{cd['span_min_m']!r}, {cd['span_max_m']!r}, {cd['bins']!r}, {cd['softness']!r}")
         if int(self.max_unassociated_per_scan) < 1:
             problems.append("max_unassociated_per_scan must be >= 1")
         if problems:

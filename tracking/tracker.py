@@ -266,6 +266,11 @@ class Tracker:
         self._sensor_pos = np.array([s.position for s in site.sensors], float).reshape(-1, 3)
         self._sensor_range = np.array([s.max_range_m for s in site.sensors], float)
         self._n_sensors = len(site.sensors)
+        # Cameras: the span posterior of each track's object (Tracker._camera_detectability).
+        cd = cfg.camera_detectability
+        self._cam_slot = {i: k for k, i in enumerate(i for i, s in enumerate(site.sensors) if s.type == "camera")}
+        self._n_cams = len(self._cam_slot) if cd["enabled"] else 0
+        self._span_log_m = np.linspace(np.log(float(cd["span_min_m"])), np.log(float(cd["span_max_m"])), int(cd["bins"]))
         passive = [i for i, s in enumerate(site.sensors) if s.type not in _LOCALISING]
         self._passive_bits = sum(1 << i for i in passive)
         self._n_passive = len(passive)
@@ -369,6 +374,7 @@ class Tracker:
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
             p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
             t_hgt=np.zeros(0), log_qv=np.zeros(0), dz_sum=np.zeros(0), dz_var=np.zeros(0),
+            span_lw=np.zeros((0, self._n_cams, len(self._span_log_m))),
         )
         return cols
 
@@ -691,7 +697,14 @@ class Tracker:
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
             sel = normal[pt]
-            problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd, log_clutter, x6)
+            cam_vis = None
+            log_pd_assoc = log_pd
+            if sensor.type == "camera" and self._n_cams:
+                cam_vis = self._camera_visibility(sensor, x6, P6)
+                lw = c["span_lw"][:, self._cam_slot[self._sensor_index[sensor.id]]]
+                p_vis = np.sum(np.exp(lw) * cam_vis, axis=1)
+                log_pd_assoc = log_pd + np.log(np.clip(p_vis, 1e-300, 1.0))
+            problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd_assoc, log_clutter, x6)
             assignment: Assignment = self._associate(sensor, problem)
             used_det |= assignment.associated_detections(M)
             # A detection inside a confirmed track's gate that the track did not take is
@@ -762,6 +775,8 @@ class Tracker:
                 # by their radar / ADS-B reports, whatever bearings of neighbours they took)
                 passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
                 seen |= passive_only & ((c["smask"] & np.uint64(self._share_type_bits[sensor.type])) != 0)
+            if cam_vis is not None:
+                self._update_span_posterior(self._cam_slot[si], cam_vis, covered, hit, np.exp(log_pd))
             opp = ((covered & ~shadowed) & seen) | hit
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
@@ -820,6 +835,51 @@ class Tracker:
                 born = []
             if born:
                 self._add_tracks(born)
+
+    def _camera_visibility(self, sensor, x6, P6) -> np.ndarray:
+        r"""P(the camera's detector can see the object | its span is bin j), (N, J).
+
+        A detector reports an object only when its image spans at least the sensor's
+        ``min_object_px`` pixels (the Johnson criterion for detection is about 2 px
+        across the target): an object of span :math:`L` at depth :math:`Z` along the
+        optical axis spans :math:`w = f_x L / Z` px, so it is visible iff
+        :math:`\ln L \ge \ln(w_{min} Z / f_x)`. The track's depth is uncertain (sigma
+        :math:`\sigma_Z`, along the optical axis), so the step is smoothed to
+        :math:`\Phi((\ln L - \ln L_{req}) / \sqrt{(\sigma_Z/Z)^2 + s^2})` with ``s`` =
+        ``camera_detectability.softness`` (detectors do not cut at one width).
+        """
+        from scipy.special import ndtr
+
+        cd = self.config.camera_detectability
+        cam = sensor.camera_model()
+        K = sensor.intrinsics
+        axis_pt = cam.to_camera(x6[:, :3])
+        Z = axis_pt[:, 2]
+        # depth sigma along the optical axis: a^T P a with a the axis in ENU
+        a = cam.to_camera(np.asarray(sensor.position_array)[None] + np.eye(3)) - cam.to_camera(np.asarray(sensor.position_array)[None])
+        a = a[:, 2]
+        sZ = np.sqrt(np.maximum(np.einsum("i,nij,j->n", a, P6[:, :3, :3], a), 0.0))
+        w_min = float(sensor.min_object_px)
+        Zp = np.maximum(Z, 1e-3)
+        log_req = np.log(w_min * Zp / float(K.fx))
+        s = np.sqrt((sZ / Zp) ** 2 + float(cd["softness"]) ** 2)
+        v = ndtr((self._span_log_m[None, :] - log_req[:, None]) / s[:, None])
+        return np.where((Z > 0)[:, None], v, 0.0)
+
+    def _update_span_posterior(self, slot, vis, covered, hit, pd_eff):
+        """Bayes update of each covered track's span posterior by this camera scan (in place):
+        a hit multiplies bin j by P_D v_j, a miss by 1 - P_D v_j."""
+        c = self._cols
+        upd = covered | hit
+        if not upd.any():
+            return
+        lw = c["span_lw"][upd, slot]
+        v = np.clip(vis[upd], 1e-12, 1.0)
+        like = np.where(hit[upd][:, None], np.log(v), np.log(np.clip(1.0 - pd_eff[upd][:, None] * v, 1e-12, 1.0)))
+        lw = lw + like
+        top = lw.max(axis=1, keepdims=True)
+        lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
+        c["span_lw"][np.flatnonzero(upd), slot] = lw
 
     def _associate(self, sensor, problem: AssociationProblem) -> Assignment:
         r"""The scan's assignment: the configured associator, except for the reports of a
@@ -1845,6 +1905,7 @@ class Tracker:
             R0=np.array([b.P[:3, :3] for b in born], float).reshape(k, 3, 3),
             t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
             log_qv=np.zeros(k), dz_sum=np.zeros(k), dz_var=np.zeros(k),
+            span_lw=np.full((k, self._n_cams, len(self._span_log_m)), -np.log(len(self._span_log_m))),
         )
         self._next_id += k
         self.stats["tracks_started"] += k

@@ -2,7 +2,8 @@
 
 Frames and units: ``position`` ENU metres about ``origin`` (WGS84 ``lat``/``lon``
 degrees, ``alt`` metres); ``sigma_*_deg`` degrees, ``sigma_range_m`` /
-``sigma_pos_m`` / ``max_range_m`` / ``pd_half_range_m`` / ``pd_falloff_m`` metres, ``sigma_px`` pixels,
+``sigma_pos_m`` / ``max_range_m`` / ``pd_half_range_m`` / ``pd_falloff_m`` metres, ``sigma_px`` and
+``min_object_px`` (camera: the smallest object width its detector reports, default 2) pixels,
 ``scan_period_s`` seconds, ``speed_of_sound_mps`` m/s; camera
 ``orientation_deg`` {yaw (compass bearing of the optical axis), pitch (up
 positive), roll} degrees.
@@ -51,7 +52,7 @@ __all__ = [
 
 SENSOR_FIELDS = (
     "id", "type", "position", "sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_pos_m", "p_detect",
-    "clutter_per_scan", "max_range_m", "pd_half_range_m", "pd_falloff_m", "scan_period_s", "orientation_deg", "intrinsics", "sigma_px", "speed_of_sound_mps",
+    "clutter_per_scan", "max_range_m", "pd_half_range_m", "pd_falloff_m", "scan_period_s", "orientation_deg", "intrinsics", "sigma_px", "min_object_px", "speed_of_sound_mps",
 )
 ASSET_FIELDS = ("id", "position", "radius_m")
 SITE_FIELDS = ("origin", "sensors", "assets")
@@ -324,6 +325,8 @@ def sensor_to_dict(s: Sensor) -> dict:
         )
     if s.sigma_px is not None:
         d["sigma_px"] = s.sigma_px
+    if s.type == "camera" or s.min_object_px != 2.0:
+        d["min_object_px"] = s.min_object_px
     if s.type == "acoustic" or s.speed_of_sound_mps != 343.0:
         d["speed_of_sound_mps"] = s.speed_of_sound_mps
     return put_extra(d, {k: v for k, v in s.extra.items() if k not in _NESTED})
