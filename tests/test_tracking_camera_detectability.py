@@ -136,3 +136,27 @@ def test_bad_camera_detectability_config_is_an_error():
         TrackerConfig.from_dict({"camera_detectability": {"span_min_m": 5.0, "span_max_m": 1.0}})
     with pytest.raises(ValueError, match="unknown camera_detectability"):
         TrackerConfig.from_dict({"camera_detectability": {"min_px": 3}})
+
+
+def test_a_drone_coming_into_view_is_not_locked_out_by_its_misses():
+    # 450 m out (0.9 px, unseen for 10 s) flying in at 15 m/s: seen from 225 m (2 px) on.
+    site = _site()
+    tr = Tracker(site)
+    rng = np.random.default_rng(5)
+    p0, v = np.array([0.0, 450.0, 40.0]), np.array([0.0, -15.0, 0.0])
+    seen_frames, used = 0, set()
+    for k in range(250):
+        t = 0.1 * k
+        p = p0 + v * t
+        dets = [_radar_det(p, t + 0.05, k, rng)] if k % 10 == 0 else []
+        depth = float(site.sensors[1].camera_model().to_camera(p[None])[0, 2])
+        if 1000.0 * SPAN_M / depth >= 2.0:
+            dets.append(_box(site, p, t, f"c{k}", rng))
+            seen_frames += 1
+        else:
+            dets.append(Detection(t=t, sensor="cam", id=f"bg{k}", bbox=(5.0, 5.0, 9.0, 7.0), cls="bird"))
+        for s in tr.process(dets):
+            if s.status == "confirmed":
+                used |= {d for d in (s.detections or ()) if d.startswith("c")}
+    assert seen_frames > 80
+    assert len(used) > 0.8 * seen_frames

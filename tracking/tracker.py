@@ -776,7 +776,14 @@ class Tracker:
                 passive_only = (c["smask"] & np.uint64(self._localising_bits)) == 0
                 seen |= passive_only & ((c["smask"] & np.uint64(self._share_type_bits[sensor.type])) != 0)
             if cam_vis is not None:
-                self._update_span_posterior(self._cam_slot[si], cam_vis, covered, hit, np.exp(log_pd))
+                # each track's likelihood ratio of this frame, its object seen against not
+                # seen: the gated reports no other track took (Tracker._update_span_posterior)
+                taken_by = np.full(M, -1, np.int64)
+                taken_by[ad] = at
+                free = (taken_by[pdet] < 0) | (taken_by[pdet] == pt)
+                lr = np.zeros(N)
+                np.add.at(lr, pt[free], np.exp(np.clip(ll[free] - log_clutter[pdet[free]], -700.0, 700.0)))
+                self._update_span_posterior(self._cam_slot[si], cam_vis, covered, lr, np.exp(log_pd))
             opp = ((covered & ~shadowed) & seen) | hit
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
@@ -866,16 +873,26 @@ class Tracker:
         v = ndtr((self._span_log_m[None, :] - log_req[:, None]) / s[:, None])
         return np.where((Z > 0)[:, None], v, 0.0)
 
-    def _update_span_posterior(self, slot, vis, covered, hit, pd_eff):
-        """Bayes update of each covered track's span posterior by this camera scan (in place):
-        a hit multiplies bin j by P_D v_j, a miss by 1 - P_D v_j."""
+    def _update_span_posterior(self, slot, vis, covered, lr, pd_eff):
+        r"""Bayes update of each covered track's span posterior by this camera frame (in place).
+
+        Given span bin j the frame's reports in the track's gate have likelihood, against
+        all of them being clutter, :math:`1 - P_D v_j + P_D v_j \Lambda` with
+        :math:`\Lambda = \sum_k N(y_k; 0, S_k) / \lambda_k` over the gated reports no
+        other track took (the marginal over which of them, if any, is the object's, as in
+        IPDA's visibility update). It does not depend on what the associator chose: a
+        report left out because the camera's P_D for the track was low still raises it,
+        so a drone that has come close enough is not locked out by its own history of
+        misses, while a lone clutter box in the gate is outweighed by the empty frames
+        around it.
+        """
         c = self._cols
-        upd = covered | hit
+        upd = covered | (lr > 0)
         if not upd.any():
             return
         lw = c["span_lw"][upd, slot]
-        v = np.clip(vis[upd], 1e-12, 1.0)
-        like = np.where(hit[upd][:, None], np.log(v), np.log(np.clip(1.0 - pd_eff[upd][:, None] * v, 1e-12, 1.0)))
+        pv = pd_eff[upd][:, None] * np.clip(vis[upd], 0.0, 1.0)
+        like = np.log(np.maximum(1.0 - pv + pv * lr[upd][:, None], 1e-300))
         lw = lw + like
         top = lw.max(axis=1, keepdims=True)
         lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
