@@ -7,7 +7,9 @@ its centre alone, far likelier the drone's than clutter (the camera's 0.06 deg p
 track that takes it is pulled onto the clutter's ray. With the span posterior the camera's P_D
 for that track has fallen with every frame that covered it and saw nothing, and the clutter is
 left alone. A drone 80 m out (5.6 px) is seen every frame, and its track keeps taking the
-camera's reports.
+camera's reports. And a radar-born track that the camera sees waits for the radar's next
+scan to be located (``confirm.wait_for_radar_scan``), rather than being dropped when the
+camera's five frames have used up its M-of-N window.
 """
 import numpy as np
 import pytest
@@ -160,3 +162,28 @@ def test_a_drone_coming_into_view_is_not_locked_out_by_its_misses():
                 used |= {d for d in (s.detections or ()) if d.startswith("c")}
     assert seen_frames > 80
     assert len(used) > 0.8 * seen_frames
+
+
+@pytest.mark.parametrize("wait", [True, False])
+def test_a_radar_born_track_waits_for_the_radars_next_scan(wait):
+    # A drone 150 m out, seen by the camera every frame (3 px) and by the 1 Hz radar. The
+    # camera's five frames pass before the radar's second report can locate the track.
+    site = _site()
+    cfg = TrackerConfig.from_dict({"confirm": {"wait_for_radar_scan": wait}})
+    tr = Tracker(site, config=cfg)
+    rng = np.random.default_rng(7)
+    target = (0.0, 150.0, 20.0)
+    first = None
+    for k in range(40):
+        t = 0.1 * k
+        dets = [_radar_det(target, t + 0.05, k, rng)] if k % 10 == 0 else []
+        dets.append(_box(site, target, t, f"c{k}", rng))
+        for s in tr.process(dets):
+            if s.status == "confirmed" and first is None:
+                first = s.t
+    if wait:
+        assert first is not None and first < 1.2  # at the radar's second report
+        assert tr.stats["tracks_started"] == 1
+    else:  # dropped after five frames, reborn of the next radar report, dropped again ...
+        assert tr.stats["tracks_started"] > 1
+        assert first is None or first > 1.2

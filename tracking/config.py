@@ -74,6 +74,11 @@ DEFAULT_CONFIRM: Mapping[str, Any] = {
     # The horizontal sigma (m) below which the covariance locates the track (None:
     # delete.max_position_sigma_m, the bound beyond which a track is deleted as vague).
     "max_position_sigma_m": None,
+    # A tentative track born of a radar/ADS-B report whose other sensors' hits pass the
+    # existence test, but which no radar scan has covered since, waits for that scan (at
+    # most delete.tentative_max_coast_s from its birth) instead of being dropped when its N
+    # opportunities pass first (five frames of a 10 Hz camera before a 1 Hz radar's next).
+    "wait_for_radar_scan": True,
 }
 
 DEFAULT_DELETE: Mapping[str, Any] = {

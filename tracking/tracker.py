@@ -1684,7 +1684,8 @@ class Tracker:
         exists = rules.confirms(c["hist"], c["llr"])
         by_cov = bool(self.config.confirm["require_covariance"])
         unlocated = lam_max > self._confirm_sigma_m**2
-        newly = tent & exists & self._localised(c) & (~unlocated if by_cov else True)
+        loc = self._localised(c)
+        newly = tent & exists & loc & (~unlocated if by_cov else True)
         c["status"][newly] = CONFIRMED
         self.stats["tracks_confirmed"] += int(newly.sum())
         dt = t - c["t_hit"]
@@ -1698,6 +1699,17 @@ class Tracker:
             # or the M-of-N window fails) or when it grows vaguer than it was born.
             waiting = tent & unlocated & (rules.hits_in_window(c["hist"]) >= rules.m)
             drops = np.where(waiting, dt > rules.tentative_max_coast_s, drops)
+        if self.config.confirm["wait_for_radar_scan"]:
+            # Born of a radar/ADS-B report and passing the existence test on other sensors'
+            # reports, but not yet located (a second range report is needed): it waits for
+            # the radar's next scan of it, at most tentative_max_coast_s from its birth. Its N
+            # opportunities may otherwise pass before that scan -- five frames of a 10 Hz
+            # camera are half a second of a 1 Hz radar -- and it is dropped, to be reborn of
+            # the next radar report and dropped again (attack's bird B2, docs/tracker.md).
+            not_scanned = (c["rmask"] & np.uint64(self._radar_bits)) == 0
+            wait = (tent & ~loc & (c["n_loc"] >= 1) & not_scanned
+                    & (rules.hits_in_window(c["hist"]) >= rules.m) & (t - c["born"] <= rules.tentative_max_coast_s))
+            drops = np.where(wait, dt > rules.tentative_max_coast_s, drops)
             tent_vague = vague & (lam_max > c["var0"])
         drop = (c["status"] == TENTATIVE) & np.where(in_group, dt > rules.tentative_max_coast_s, drops)
         drop |= (c["status"] == TENTATIVE) & (outside | (tent_vague & (c["group"] < 0)))
