@@ -62,6 +62,24 @@ def test_mixing_matches_the_textbook_equations_track_by_track():
             np.testing.assert_allclose(P0[t, j], Pj, rtol=1e-12, atol=1e-9)
 
 
+def test_a_mode_of_probability_zero_keeps_its_own_state_over_a_zero_step():
+    # Mode probabilities can underflow to exactly 0; over dt = 0 the transition law is the
+    # identity, no mode reaches them, and the textbook weights are 0 / 0.
+    rng = np.random.default_rng(2)
+    modes = default_mode_set()
+    M = modes.n_modes
+    imm = IMM(modes)
+    mu = np.zeros((1, M))
+    mu[0, 1] = 1.0
+    st = ImmState(rng.normal(size=(1, M, 6)) * 300, random_spd(rng, M, 6).reshape(1, M, 6, 6), mu)
+    x0, P0, c = imm.mix(st, 0.0)
+    np.testing.assert_allclose(c[0], mu[0])
+    np.testing.assert_allclose(x0, st.x, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(P0, st.P, rtol=1e-12, atol=1e-9)
+    pred = imm.predict(st, 0.0)
+    assert np.all(np.linalg.eigvalsh(pred.P[0]) > 0)
+
+
 def test_update_of_a_subset_changes_only_those_tracks_and_equals_updating_them_alone():
     rng = np.random.default_rng(2)
     n = 10

@@ -168,6 +168,13 @@ class IMM:
         joint = Pi * state.mu[:, :, None]
         c = joint.sum(axis=1)  # (n, j)
         w = joint / np.maximum(c, _MU_FLOOR)[:, None, :]  # mu_{i|j}
+        # A mode no mode can reach (c_j = 0: its probability underflowed to 0 and the
+        # transition law over dt = 0 is the identity) keeps its own state; with w_j = 0 its
+        # mixed covariance below would be -xr xr^T, and the gate (which takes every mode's
+        # ellipse) would lose the whole track.
+        dead = c <= _MU_FLOOR
+        if dead.any():
+            w = np.where(dead[:, None, :], np.eye(state.x.shape[1])[None], w)
         wT = np.swapaxes(w, 1, 2)  # (n, j, i)
         x0 = wT @ state.x  # (n, j, d)
         # P0_j = sum_i w_ij [P_i + (x_i - x0_j)(.)^T], evaluated about the track's
