@@ -198,12 +198,13 @@ DEFAULT_CAMERA_DETECTABILITY: Mapping[str, Any] = {
     # reports an object only when its image is at least the sensor's min_object_px wide,
     # fx L / Z >= min_object_px for an object of span L (m) at depth Z (m). Each track
     # carries, per camera, a posterior over its object's span on a log grid (prior
-    # log-uniform over [span_min_m, span_max_m]), updated by every scan that covered it
-    # (a hit: the object is big enough; a miss: likelier too small), and the camera's
-    # P_D for the track in association is p_detect x P(big enough | its scans). Without
-    # it a small drone far out, never detected, takes the camera's clutter in its gate:
-    # the camera's 0.1 deg pixels then pull the track onto the clutter's ray and shrink
-    # its covariance across it (docs/tracker.md, "What a camera can see").
+    # log-uniform over [span_min_m, span_max_m]), updated by every frame that covered it
+    # with the likelihood of the reports in its gate (an empty gate: likelier too small;
+    # see Tracker._update_span_posterior), and the camera's P_D for the track in
+    # association is p_detect x P(big enough | its frames). Without it a small drone far
+    # out, never detected, takes the camera's clutter in its gate: the camera's 0.05 deg
+    # pixels then pull the track onto the clutter's ray and shrink its covariance across
+    # it (docs/tracker.md, "What a camera can see").
     "enabled": True,
     # Span grid (m): from a small quadcopter's rotor to a light aircraft; log-spaced bins.
     "span_min_m": 0.1,

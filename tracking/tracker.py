@@ -266,7 +266,7 @@ class Tracker:
         self._sensor_pos = np.array([s.position for s in site.sensors], float).reshape(-1, 3)
         self._sensor_range = np.array([s.max_range_m for s in site.sensors], float)
         self._n_sensors = len(site.sensors)
-        # Cameras: the span posterior of each track's object (Tracker._camera_detectability).
+        # Cameras: the span posterior of each track's object (Tracker._camera_visibility).
         cd = cfg.camera_detectability
         self._cam_slot = {i: k for k, i in enumerate(i for i, s in enumerate(site.sensors) if s.type == "camera")}
         self._n_cams = len(self._cam_slot) if cd["enabled"] else 0
@@ -862,9 +862,7 @@ class Tracker:
         K = sensor.intrinsics
         axis_pt = cam.to_camera(x6[:, :3])
         Z = axis_pt[:, 2]
-        # depth sigma along the optical axis: a^T P a with a the axis in ENU
-        a = cam.to_camera(np.asarray(sensor.position_array)[None] + np.eye(3)) - cam.to_camera(np.asarray(sensor.position_array)[None])
-        a = a[:, 2]
+        a = cam.R_cam_to_enu[:, 2]  # the optical axis in ENU: depth sigma sqrt(a^T P a)
         sZ = np.sqrt(np.maximum(np.einsum("i,nij,j->n", a, P6[:, :3, :3], a), 0.0))
         w_min = float(sensor.min_object_px)
         Zp = np.maximum(Z, 1e-3)
