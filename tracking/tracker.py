@@ -269,6 +269,7 @@ class Tracker:
         # Cameras: the span posterior of each track's object (Tracker._camera_visibility).
         cd = cfg.camera_detectability
         self._cam_slot = {i: k for k, i in enumerate(i for i, s in enumerate(site.sensors) if s.type == "camera")}
+        self._cam_model = {site.sensors[i].id: site.sensors[i].camera_model() for i in self._cam_slot}
         self._n_cams = len(self._cam_slot) if cd["enabled"] else 0
         self._span_log_m = np.linspace(np.log(float(cd["span_min_m"])), np.log(float(cd["span_max_m"])), int(cd["bins"]))
         passive = [i for i, s in enumerate(site.sensors) if s.type not in _LOCALISING]
@@ -858,7 +859,7 @@ class Tracker:
         from scipy.special import ndtr
 
         cd = self.config.camera_detectability
-        cam = sensor.camera_model()
+        cam = self._cam_model[sensor.id]
         K = sensor.intrinsics
         axis_pt = cam.to_camera(x6[:, :3])
         Z = axis_pt[:, 2]
@@ -888,13 +889,11 @@ class Tracker:
         upd = covered | (lr > 0)
         if not upd.any():
             return
-        lw = c["span_lw"][upd, slot]
-        pv = pd_eff[upd][:, None] * np.clip(vis[upd], 0.0, 1.0)
-        like = np.log(np.maximum(1.0 - pv + pv * lr[upd][:, None], 1e-300))
-        lw = lw + like
-        top = lw.max(axis=1, keepdims=True)
-        lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
-        c["span_lw"][np.flatnonzero(upd), slot] = lw
+        from scipy.special import logsumexp
+
+        pv = pd_eff[upd][:, None] * vis[upd]
+        lw = c["span_lw"][upd, slot] + np.log(np.maximum(1.0 - pv + pv * lr[upd][:, None], 1e-300))
+        c["span_lw"][np.flatnonzero(upd), slot] = lw - logsumexp(lw, axis=1, keepdims=True)
 
     def _associate(self, sensor, problem: AssociationProblem) -> Assignment:
         r"""The scan's assignment: the configured associator, except for the reports of a
@@ -1317,7 +1316,7 @@ class Tracker:
             excess, sig_r = reach
             reachable = excess <= np.sqrt(chi2_gate(1, float(cfg.gate_probability))) * sig_r
         if sensor.type == "camera":
-            cam = sensor.camera_model()
+            cam = self._cam_model[sensor.id]
             uv, front = cam.project(x6[:, :3])
             covered &= front & cam.in_image(uv)
         R_all = np.asarray(meas_all.R(), float)
