@@ -150,3 +150,18 @@ def test_repeated_updates_with_the_same_precise_measurement_stay_spd(x, P, n_upd
         r = EKF().update(model, xs, Ps, z)
         xs, Ps = r.x, r.P
     assert_spd_and_finite(xs, Ps)
+
+
+def test_an_azimuth_a_fraction_of_a_millimetre_from_its_sensor_leaves_every_imm_mode_spd():
+    # Found by the property test above: 0.4 mm from the sensor the azimuth fixes one direction
+    # to 1e-11 m^2 against a 1e7 m^2 prior, and the Joseph form's rounding left the turn mode
+    # with an eigenvalue of -3e-10 (Cholesky failed). Loaded just enough to factor now.
+    x = np.array([-0.00028558, -0.00028558, -0.00028558, 0.0, 0.0, 0.0])
+    imm = IMM(default_mode_set())
+    s = imm.predict(imm.init(x[None], 1e6 * np.eye(6)[None]), 3.0)
+    s, ll = imm.update(make_model("az"), s, np.array([[4.20910209]]))
+    assert_spd_and_finite(s.x.reshape(-1, 6), s.P.reshape(-1, 6, 6))
+    assert np.all(np.linalg.eigvalsh(s.P.reshape(-1, 6, 6))[:, 0] < 1e-4)  # still that precise
+    xc, Pc = imm.combine(s)
+    assert_spd_and_finite(xc, Pc)
+    assert np.all(np.isfinite(ll))

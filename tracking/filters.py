@@ -78,6 +78,24 @@ def _sym(A: np.ndarray) -> np.ndarray:
     return 0.5 * (A + np.swapaxes(A, -1, -2))
 
 
+def _positive_definite(P: np.ndarray) -> np.ndarray:
+    """Symmetrised posterior covariances (n, d, d), each loaded just enough to factor.
+
+    The Joseph form is symmetric positive semi-definite in exact arithmetic, but where a
+    measurement fixes a direction far better than the prior knew it (an azimuth 1 mm from
+    its sensor: 1e-11 m^2 against a 1e7 m^2 prior, a condition number past 1e16) rounding
+    leaves that eigenvalue at about -1e-10. Where some row does not factor, the rows whose
+    smallest eigenvalue is under 1e-12 of their mean variance get the smallest diagonal load
+    that factors (``cholesky_with_jitter``: there, 1e-6 m^2 against 1e5 m^2); every other row,
+    and every row of a batch that factors, is returned as it was, bit for bit.
+    """
+    P = _sym(P)
+    _, jit = cholesky_with_jitter(P)
+    if jit.any():
+        P = P + jit[:, None, None] * np.eye(P.shape[-1])
+    return P
+
+
 def cholesky_with_jitter(A: np.ndarray, rel_floor: float = 1e-12):
     """Lower Cholesky factors of symmetric (n, m, m) ``A``; adds jitter only where needed.
 
@@ -233,7 +251,7 @@ class EKF:
         ll, nis = gaussian_log_likelihood(y, L, Linv)
         if self.iterate_spread_rad is not None:
             x_new, P_new = self._iterate_diffuse(meas, x, P, z, H, S, x_new, P_new)
-        return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
+        return UpdateResult(x_new, _positive_definite(P_new), y, S_used, ll, nis, jitter)
 
     def _iterate_diffuse(self, meas, x, P, z, H, S, x_ekf, P_ekf):
         """Gauss-Newton (iterated EKF) updates for rows whose prior is diffuse in an angle.
@@ -418,7 +436,7 @@ class UKF:
         IKH = np.eye(d) - K @ H
         P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ Re @ np.swapaxes(K, -1, -2)
         ll, nis = gaussian_log_likelihood(y, L, Linv)
-        return UpdateResult(x_new, _sym(P_new), y, S_used, ll, nis, jitter)
+        return UpdateResult(x_new, _positive_definite(P_new), y, S_used, ll, nis, jitter)
 
 
 FILTERS = {"ekf": EKF, "ukf": UKF}
