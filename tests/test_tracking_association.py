@@ -6,6 +6,7 @@ from droneshield.tracking.association import (
     GNN,
     JPDA,
     AssociationProblem,
+    association_marginals_bp,
     chi2_gate,
     coarse_gate_pairs,
 )
@@ -106,3 +107,62 @@ def test_coarse_gate_keeps_every_pair_inside_the_chi_square_gate_across_the_azim
 def test_gate_threshold_is_the_chi_square_quantile():
     assert abs(chi2_gate(2, 0.999) - chi2.ppf(0.999, 2)) < 1e-12
     assert abs(chi2_gate(3, 0.99) - chi2.ppf(0.99, 3)) < 1e-12
+
+
+def _enumerated_marginals(psi):
+    """Exact one-to-one association marginals of ratio matrix psi (m, k) by enumeration."""
+    m, k = psi.shape
+    total, P = 0.0, np.zeros((m, k))
+    for perm in itertools.product(range(-1, k), repeat=m):
+        used = [j for j in perm if j >= 0]
+        if len(used) != len(set(used)):
+            continue
+        w = np.prod([psi[i, j] for i, j in enumerate(perm) if j >= 0])
+        total += w
+        for i, j in enumerate(perm):
+            if j >= 0:
+                P[i, j] += w
+    return P / total
+
+
+def test_bp_association_marginals_are_close_to_the_enumerated_ones_and_respect_one_to_one():
+    # Loopy BP is an approximation on graphs with cycles: small errors typically (about
+    # 0.01 here), never large ones; exact on a single target (a tree).
+    rng = np.random.default_rng(3)
+    errors = []
+    for m, k in [(1, 3), (2, 2), (3, 3), (4, 3), (3, 5), (5, 4)]:
+        for _ in range(5):
+            psi = np.exp(rng.normal(0.0, 2.0, (m, k))) * (rng.random((m, k)) < 0.8)
+            P, miss = association_marginals_bp(psi)
+            exact = _enumerated_marginals(psi)
+            errors.append(np.max(np.abs(P - exact)))
+            if m == 1:
+                assert errors[-1] < 1e-9
+            assert np.allclose(P.sum(axis=1) + miss, 1.0)
+            assert np.all(P.sum(axis=0) <= 1.0 + 1e-6)
+    assert np.median(errors) < 0.02 and max(errors) < 0.15
+    # one target: exact, psi_j / (1 + sum psi)
+    psi = np.array([[2.0, 0.5, 0.0]])
+    P, miss = association_marginals_bp(psi)
+    assert np.allclose(P, psi / 3.5) and np.isclose(miss[0], 1 / 3.5)
+
+
+def test_bp_marginals_do_not_let_two_targets_share_one_measurement():
+    # Two targets, one strong measurement both explain: without the one-to-one constraint
+    # each takes ~0.99 of it; with it, the two together take it at most once.
+    psi = np.array([[100.0], [100.0]])
+    P, _ = association_marginals_bp(psi)
+    assert P.sum() <= 1.0 + 1e-9
+    assert np.allclose(P, _enumerated_marginals(psi), atol=1e-9)
+    naive = psi / (1.0 + psi.sum(axis=1, keepdims=True))
+    assert naive.sum() > 1.9
+
+
+def test_bp_marginals_reject_bad_input_and_accept_empty_problems():
+    import pytest
+
+    for bad in (np.array([1.0, 2.0]), np.array([[np.nan]]), np.array([[-1.0]])):
+        with pytest.raises(ValueError):
+            association_marginals_bp(bad)
+    P, miss = association_marginals_bp(np.zeros((2, 0)))
+    assert P.shape == (2, 0) and np.all(miss == 1.0)

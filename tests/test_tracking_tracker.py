@@ -979,6 +979,87 @@ def test_a_young_column_whose_lead_is_missed_is_ambiguous_and_keeps_the_populati
             assert np.allclose(np.diagonal(Pn, axis1=1, axis2=2)[:, 3:], [20.0**2, 20.0**2, 5.0**2])
 
 
+def _column_scans(seed=11):
+    from droneshield.core.types import Sensor
+
+    site = Site(sensors=(Sensor("r1", "radar", (0.0, 0.0, 0.0), sigma_az_deg=1.0, sigma_el_deg=1.0,
+                                sigma_range_m=5.0, p_detect=1.0, clutter_per_scan=0.0, max_range_m=3000.0),))
+    targets = [((0.0, 300.0 + 30.0 * k, 100.0), (0.0, -10.0, 0.0)) for k in range(5)]
+    return site, by_time(simulate(site, targets, 3.0, offsets=[0.0], seed=seed))
+
+
+def test_an_ambiguous_cohort_is_held_one_scan_and_registered_with_the_next():
+    # The column of the test above, its lead missed in the second scan (t = 1): the
+    # registration is ambiguous, so the members take no report of that scan and its reports
+    # start no track (a young track taking a neighbour's report is how a formation's tracks
+    # slide along it). The third scan (t = 2, every report) is registered with the held one:
+    # the shift by one spacing per scan now leaves the last member without a report in both
+    # scans, so the common velocity is identified and every member's prior holds the truth.
+    site, (first, second, third) = _column_scans()
+    lead = min(second, key=lambda d: d.range_m)
+    second = [d for d in second if d is not lead]
+    tracker = Tracker(site)
+    tracker.process(first)
+    tracker.process(second)
+    assert tracker.stats["cohort_ambiguous"] == 1 and tracker.stats["cohort_held"] == 5
+    assert tracker.n_tracks == 5 and np.all(tracker._cols["n_loc"] == 1)
+    assert len(tracker._holds) == 1 and np.all(tracker._cols["hold"] >= 0)
+    tracker._cohort_velocity(2.0, site.sensors[0], third)
+    assert tracker.stats["cohort_velocity"] == 5 and tracker.stats["cohort_ambiguous"] == 1
+    assert np.all(tracker._cols["hold"] == -1)
+    xn, Pn = tracker._est.mean_cov({k: tracker._cols[k] for k in tracker._est.columns()})
+    for k in range(5):
+        e = xn[k, 3:] - (0.0, -10.0, 0.0)
+        assert e @ np.linalg.solve(Pn[k, 3:, 3:], e) < chi2.ppf(0.999, 3)
+        assert Pn[k, 4, 4] < 0.25 * 20.0**2
+    # The rest of the third scan as usual: the five tracks take its five reports.
+    tracker.process(third)
+    assert tracker.n_tracks == 5 and np.all(tracker._cols["n_loc"] == 2) and not tracker._holds
+    # Hold off: the members take the second scan's reports as any young track does.
+    off = Tracker(site, init={"cohort_hold": False})
+    off.process(first)
+    off.process(second)
+    assert off.stats["cohort_ambiguous"] == 1 and off.stats["cohort_held"] == 0
+    assert np.sum(off._cols["n_loc"] == 2) == 4
+
+
+def test_a_held_scan_survives_rollback_and_expires_with_its_members():
+    site, (first, second, third) = _column_scans()
+    lead = min(second, key=lambda d: d.range_m)
+    tracker = Tracker(site)
+    tracker.process(first)
+    tracker.process([d for d in second if d is not lead])
+    st = tracker._state()
+    holds = dict(tracker._holds)
+    tracker._holds.clear()
+    tracker._restore(st)
+    assert tracker._holds.keys() == holds.keys()
+    # The hold expires after delete.tentative_max_coast_s (3 s) without the sensor's next scan.
+    tracker._cohort_velocity(5.0, site.sensors[0], third)
+    assert not tracker._holds and np.all(tracker._cols["hold"] == -1)
+
+
+def test_a_cohort_chain_stays_linked_across_a_member_the_first_scan_missed():
+    # The column's middle member missed by the first scan: four young tracks, 30 m apart
+    # but 60 m across the gap. Linked within 2 x group_radius_m (100 m) they are one cohort
+    # and get their common velocity; linked within 50 m they are two pairs, too few.
+    site, (first, second, third) = _column_scans()
+    middle = sorted(first, key=lambda d: d.range_m)[2]
+    first = [d for d in first if d is not middle]
+    for radius, members in ((None, 4), (50.0, 0)):
+        tracker = Tracker(site, init={"cohort_radius_m": radius})
+        tracker.process(first)
+        tracker._cohort_velocity(1.0, site.sensors[0], second)
+        assert tracker.stats["cohort_velocity"] == members
+    for bad in (0.0, -5.0, "far", True):
+        try:
+            TrackerConfig(init={"cohort_radius_m": bad})
+        except ValueError as e:
+            assert "cohort_radius_m" in str(e)
+        else:
+            raise AssertionError(f"cohort_radius_m={bad!r} accepted")
+
+
 def _climbing_radar_run(vz_mps, seed, duration_s=60.0, **config):
     """A drone 670 m from a radar (0.3 deg elevation: 3.5 m of height per report, 2 Hz) flying
     east at 5 m/s whose climb rate switches between +vz_mps and -vz_mps every 3 s. Returns the

@@ -49,6 +49,7 @@ __all__ = [
     "Assignment",
     "AssociationProblem",
     "Associator",
+    "association_marginals_bp",
     "chi2_gate",
     "clusters",
     "coarse_gate_pairs",
@@ -130,6 +131,64 @@ def pair_llr(problem: AssociationProblem) -> np.ndarray:
     pd = np.exp(problem.log_pd[problem.pair_track])
     log_miss = np.log(np.clip(1.0 - pd, 1e-12, None))
     return problem.log_pd[problem.pair_track] + problem.log_lik - problem.log_clutter[problem.pair_det] - log_miss
+
+
+def _leave_one_out_sum(a: np.ndarray, axis: int) -> np.ndarray:
+    """Sum over ``axis`` of every entry but the one in place, for non-negative ``a``, from
+    prefix and suffix sums (``a.sum() - a`` cancels catastrophically when one entry
+    dominates, the usual case for a likelihood ratio)."""
+    a = np.moveaxis(a, axis, -1)
+    left = np.cumsum(a, axis=-1)
+    right = np.cumsum(a[..., ::-1], axis=-1)[..., ::-1]
+    zero = np.zeros(a.shape[:-1] + (1,))
+    out = np.concatenate([zero, left[..., :-1]], axis=-1) + np.concatenate([right[..., 1:], zero], axis=-1)
+    return np.moveaxis(out, -1, axis)
+
+
+def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500):
+    r"""Marginal association probabilities under the one-to-one constraint, by belief propagation.
+
+    ``ratio`` (m, k), non-negative: :math:`\psi_{ij}`, the likelihood ratio of
+    "target i made measurement j" against "target i missed, measurement j came
+    from elsewhere" (:math:`e^{\ell_{ij}}`; 0 outside the gate). The exact
+    marginals sum over every joint event (each target at most one measurement,
+    each measurement at most one target) -- a matrix permanent. Williams & Lau's
+    loopy belief propagation on the bipartite graph (IEEE T-AES 50(4), 2014)
+    passes, with :math:`\nu_{ji}` initialised to 1,
+
+    .. math::
+
+        \mu_{ij} = \frac{\psi_{ij}}{1 + \sum_{j' \ne j} \psi_{ij'}\nu_{j'i}},\qquad
+        \nu_{ji} = \frac{1}{1 + \sum_{i' \ne i} \mu_{i'j}}
+
+    to convergence (it always converges), and returns
+    :math:`p_{ij} = \psi_{ij}\nu_{ji} / (1 + \sum_{j'} \psi_{ij'}\nu_{j'i})` (m, k)
+    and the miss probabilities :math:`1 / (1 + \sum_{j'} \psi_{ij'}\nu_{j'i})` (m,).
+    Exact for one target or one measurement and where no two targets compete; row
+    sums never exceed 1, nor (to the tolerance) column sums. Without the constraint,
+    :math:`\psi_{ij} / (1 + \sum_{j'} \psi_{ij'})`, two targets can each take most of
+    one measurement.
+    """
+    psi = np.asarray(ratio, dtype=float)
+    if psi.ndim != 2:
+        raise ValueError(f"ratio must be an (m, k) array, got shape {psi.shape}")
+    if not np.all(np.isfinite(psi)) or np.any(psi < 0):
+        raise ValueError("ratio must be finite and non-negative")
+    m, k = psi.shape
+    if m == 0 or k == 0:
+        return np.zeros((m, k)), np.ones(m)
+    psi = np.minimum(psi, 1e200)
+    nu = np.ones((m, k))
+    for _ in range(int(max_iter)):
+        mu = psi / (1.0 + _leave_one_out_sum(psi * nu, axis=1))
+        nu_new = 1.0 / (1.0 + _leave_one_out_sum(mu, axis=0))
+        done = np.max(np.abs(nu_new - nu)) < tol
+        nu = nu_new
+        if done:
+            break
+    s = psi * nu
+    den = 1.0 + s.sum(axis=1)
+    return s / den[:, None], 1.0 / den
 
 
 def clusters(n_tracks: int, n_detections: int, pair_track: np.ndarray, pair_det: np.ndarray):

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -154,6 +155,14 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # reports without deciding which member made which (EM of a common translation) and
     # becomes each member's velocity prior (see Tracker._cohort_velocity). False disables.
     "cohort_velocity": True,
+    # Links of that cohort (m; None: 2 x group_radius_m, so that a chain of members the
+    # first scan saw stays one cohort across a member it missed).
+    "cohort_radius_m": None,
+    # ... and where that registration is ambiguous (another velocity explains the scan about
+    # as well), the members take no report of the scan and the reports they could have made
+    # start no track; the next scan of the sensor is registered with this one (at most one
+    # scan held). False: the members are associated as any track (their velocity the prior's).
+    "cohort_hold": True,
     # Chi-square probability of the consistency test of a candidate tuple.
     "consistency_probability": 0.999,
     # Test a further sensor's azimuth against the pair intersection's covariance projected
@@ -366,6 +375,11 @@ class TrackerConfig:
             problems.append(f"init.gated_birth must be \"never\" or \"resolved\", got {self.init['gated_birth']!r}")
         if int(self.init["group_min_tracks"]) < 1:
             problems.append(f"init.group_min_tracks must be >= 1, got {self.init['group_min_tracks']!r}")
+        cr = self.init["cohort_radius_m"]
+        if cr is not None and not (isinstance(cr, (int, float)) and not isinstance(cr, bool) and math.isfinite(cr) and cr > 0):
+            problems.append(f"init.cohort_radius_m must be a positive number or null, got {cr!r}")
+        if not isinstance(self.init["cohort_hold"], bool):
+            problems.append(f"init.cohort_hold must be true or false, got {self.init['cohort_hold']!r}")
         vn = self.vertical_noise
         if not 0.0 < float(vn["min_scale"]) <= 1.0 <= float(vn["max_scale"]):
             problems.append(f"vertical_noise needs 0 < min_scale <= 1 <= max_scale, got {vn['min_scale']!r}, {vn['max_scale']!r}")

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from droneshield.core.types import Detection, Site, TrackState
 
-from .association import Assignment, AssociationProblem, chi2_gate, coarse_gate_pairs
+from .association import Assignment, AssociationProblem, association_marginals_bp, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
 from .filters import cholesky_with_jitter
 from .initiation import NewTrack, single_point
@@ -335,6 +335,9 @@ class Tracker:
         self._shared_bits = np.uint64(sum(1 << int(i) for i in self._shared_idx))
         self._cols = self._empty_columns()
         self._next_id = 0
+        # Scans whose cohort registration was held for the next one (Tracker._cohort_velocity).
+        self._holds: dict[int, tuple] = {}
+        self._next_hold = 0
         self._now = -math.inf  # newest scan time processed
         self._last_key = None
         self._scans: list[_Scan] = []  # scans of the lag window, sorted by key
@@ -350,7 +353,7 @@ class Tracker:
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "rp_merged": 0, "rp_duplicates": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "deleted_unseen": 0, "dropped_unseen": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
-             "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "jittered_innovations": 0, "rejected_births": 0}
+             "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "cohort_held": 0, "jittered_innovations": 0, "rejected_births": 0}
         )
 
     # ------------------------------------------------------------------ setup
@@ -373,7 +376,7 @@ class Tracker:
             smask=np.zeros(0, np.uint64), smiss=np.zeros((0, self._n_sensors), np.int64),
             mrun=np.zeros((0, self._n_sensors)),
             n_loc=np.zeros(0, np.int64), rmask=np.zeros(0, np.uint64), var0=np.zeros(0),
-            p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)),
+            p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)), hold=np.zeros(0, np.int64),
             t_hgt=np.zeros(0), log_qv=np.zeros(0), dz_sum=np.zeros(0), dz_var=np.zeros(0),
             span_lw=np.zeros((0, self._n_cams, len(self._span_log_m))),
         )
@@ -580,11 +583,12 @@ class Tracker:
         init = self.initiator
         init_state = init.snapshot() if hasattr(init, "snapshot") else copy.deepcopy(init)
         return ({k: v.copy() for k, v in self._cols.items()}, self._next_id, init_state, self._now, self._last_key,
-                self._last_scan_t.copy())
+                self._last_scan_t.copy(), dict(self._holds), self._next_hold)
 
     def _restore(self, st):
-        cols, self._next_id, init_state, self._now, self._last_key, last_scan = st
+        cols, self._next_id, init_state, self._now, self._last_key, last_scan, holds, self._next_hold = st
         self._last_scan_t = last_scan.copy()
+        self._holds = dict(holds)
         self._cols = {k: v.copy() for k, v in cols.items()}
         if hasattr(self.initiator, "restore"):
             self.initiator.restore(init_state)
@@ -673,8 +677,11 @@ class Tracker:
         rp_only = np.zeros(M, bool)  # taken by range-parameterised group members alone
         in_conf_gate = np.zeros(M, bool)
         updated = np.zeros(N, bool)
+        held_rows = np.zeros(N, bool)
         if N:
-            self._cohort_velocity(t, sensor, dets)
+            hold = self._cohort_velocity(t, sensor, dets)
+            if hold is not None:
+                held_rows = hold[0]
             est_cols = self._est.columns()
             pred = self._est.predict({k: c[k] for k in est_cols}, np.maximum(t - c["t"], 0.0), self._vertical_scale(c))
             self._revert_unobserved_height(pred, np.maximum(t - c["t"], 0.0), c["smask"], t - c["t_hgt"])
@@ -697,7 +704,8 @@ class Tracker:
                 log_pd = log_pd + sensor.log_visibility(excess + sensor.max_range_m, np.maximum(sig_r, 1e-6))
             log_clutter = np.full(M, np.log(self._clutter[sensor.id]))
             normal = c["group"] < 0
-            sel = normal[pt]
+            # (members of a cohort whose registration is held take no report this scan)
+            sel = normal[pt] & ~held_rows[pt]
             cam_vis = None
             log_pd_assoc = log_pd
             if sensor.type == "camera" and self._n_cams:
@@ -708,6 +716,8 @@ class Tracker:
             problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd_assoc, log_clutter, x6)
             assignment: Assignment = self._associate(sensor, problem)
             used_det |= assignment.associated_detections(M)
+            if hold is not None:
+                used_det |= hold[1]  # the held members' possible reports start no track
             # A detection inside a confirmed track's gate that the track did not take is
             # most likely a second report of it (unresolved targets, multipath): not a new target.
             # A range-measuring sensor reports each object once, so where every confirmed track
@@ -722,7 +732,7 @@ class Tracker:
             in_conf_gate = np.zeros(M, bool)
             in_conf_gate[pdet[gating]] = True
             # RP group members do not compete: each takes its best remaining gated detection.
-            rp = ~sel & ~used_det[pdet]
+            rp = ~normal[pt] & ~used_det[pdet]
             extra_t, extra_d = np.zeros(0, np.int64), np.zeros(0, np.int64)
             if rp.any():
                 rt, rd, rl = pt[rp], pdet[rp], ll[rp]
@@ -785,11 +795,11 @@ class Tracker:
                 lr = np.zeros(N)
                 np.add.at(lr, pt[free], np.exp(np.clip(ll[free] - log_clutter[pdet[free]], -700.0, 700.0)))
                 self._update_span_posterior(self._cam_slot[si], cam_vis, covered, lr, np.exp(log_pd))
-            opp = ((covered & ~shadowed) & seen) | hit
+            opp = (((covered & ~shadowed) & seen) | hit) & ~held_rows
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
                 # remembered whether or not the radar has detected it (see _localised).
-                c["rmask"][covered & ~shadowed] |= bit
+                c["rmask"][covered & ~shadowed & ~held_rows] |= bit
             # Scores and histories of every track this scan could have detected.
             idx = np.flatnonzero(opp)
             c["hist"][idx], c["n_opp"][idx], _ = record_opportunity(
@@ -987,6 +997,16 @@ class Tracker:
         if radius <= 0 or not ip["cohort_velocity"] or sensor.type not in _LOCALISING:
             return
         c = self._cols
+        if self._holds:
+            # A held scan waits for the sensor's next one; it expires with its members and
+            # after delete.tentative_max_coast_s.
+            live = set(c["hold"][c["hold"] >= 0].tolist())
+            stale = [h for h, rec in self._holds.items()
+                     if h not in live or t - rec[0] > float(self.rules.tentative_max_coast_s)]
+            for h in stale:
+                del self._holds[h]
+            if stale:
+                c["hold"][np.isin(c["hold"], stale)] = -1
         N = len(c["id"])
         if N < need + 1 or not len(dets):
             return
@@ -1007,7 +1027,10 @@ class Tracker:
         from scipy.spatial import cKDTree
 
         max_candidates = 64
-        pairs = cKDTree(xn[:, :3]).query_pairs(radius, output_type="ndarray")
+        # Links up to cohort_radius_m (default twice group_radius_m): a chain of members stays
+        # one cohort across a member the first scan missed.
+        link = 2.0 * radius if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
+        pairs = cKDTree(xn[:, :3]).query_pairs(link, output_type="ndarray")
         if len(pairs) == 0:
             return
         n = len(cand)
@@ -1037,19 +1060,21 @@ class Tracker:
         P0i = np.linalg.inv(P0)
         sigma_f = float(ip["formation_sigma_mps"])
         ztree = cKDTree(Z)
+        det_of_z = np.flatnonzero(okz)  # row of Z -> index into dets
+        held_rows = np.zeros(N, bool)
+        held_dets = np.zeros(len(dets), bool)
         for lab in np.unique(label[core]):
             mem = np.flatnonzero((label == lab) & core)
             if len(mem) < need + 1:
                 continue
             # Each member's birth report (position p0, covariance R0, at its birth time):
-            # this scan's report of it lies at p0 + v dt, whatever happened between (the
-            # updates since then may have taken other members' bearings).
+            # a report of it at time t lies at p0 + v (t - t_born), whatever happened between
+            # (the updates since then may have taken other members' bearings).
             rows_m = cand[mem]
             dt = t - c["born"][rows_m]
             if np.any(dt <= 0):
                 continue
             a_m = c["p0"][rows_m]
-            B = dt[:, None, None] * np.eye(3)
             Cp = c["R0"][rows_m]
             p = xn[mem, :3] + xn[mem, 3:] * (t - c["t"][rows_m])[:, None]
             reach = vmax * dt + 4.0 * np.sqrt(np.trace(Cp, axis1=1, axis2=2))
@@ -1057,46 +1082,73 @@ class Tracker:
             js = np.unique(np.concatenate([np.asarray(h, np.int64) for h in near]))
             if len(js) < need:
                 continue
-            D = Z[js][None, :, :] - a_m[:, None, :]  # (m, k, 3): = B v + noise
-            C = Cp[:, None] + RZ[js][None]  # (m, k, 3, 3)
+            # The scans registered: this one, and the scan an earlier registration of these
+            # members found ambiguous and held (init.cohort_hold), each report set
+            # independent given v. A "pseudo-member" is one member in one scan.
+            scans = [(t, Z[js], RZ[js], np.arange(len(mem)))]
+            hid = c["hold"][rows_m]
+            for h in np.unique(hid[hid >= 0]).tolist():
+                rec = self._holds.get(h)
+                if rec is None or rec[3] != sensor.id or not rec[0] < t:
+                    continue
+                ms = np.flatnonzero((hid == h) & (c["born"][rows_m] < rec[0]))
+                if len(ms):
+                    scans.append((rec[0], rec[1], rec[2], ms))
+            S = len(scans)
+            K = max(len(s[1]) for s in scans)
+            Zs = np.zeros((S, K, 3))
+            Rs = np.broadcast_to(np.eye(3), (S, K, 3, 3)).copy()
+            mask = np.zeros((S, K), bool)
+            for s_, (_, zz, rr, _) in enumerate(scans):
+                Zs[s_, :len(zz)], Rs[s_, :len(zz)], mask[s_, :len(zz)] = zz, rr, True
+            r_m = np.concatenate([s[3] for s in scans])  # member of each pseudo-member
+            r_s = np.concatenate([np.full(len(s[3]), i) for i, s in enumerate(scans)])  # its scan
+            dt_r = np.concatenate([s[0] - c["born"][rows_m[s[3]]] for s in scans])
+            B = dt_r[:, None, None] * np.eye(3)
+            D = Zs[r_s] - a_m[r_m][:, None, :]  # (r, k, 3): = B v + noise
+            C = Cp[r_m][:, None] + Rs[r_s]  # (r, k, 3, 3)
             Ci = np.linalg.inv(C)
-            BtCi = np.swapaxes(B, -1, -2)[:, None] @ Ci  # (m, k, 3, 3)
+            BtCi = np.swapaxes(B, -1, -2)[:, None] @ Ci  # (r, k, 3, 3)
             A = BtCi @ B[:, None]  # velocity information of a pair
             BD = (BtCi @ D[..., None])[..., 0]
+            live = mask[r_s]  # (r, k): a real report of that scan
             rng = np.linalg.norm(p - sensor.position_array, axis=1)
             if sensor.type == "radar":
                 cos_el = np.maximum(np.hypot(*(p - sensor.position_array)[:, :2].T) / np.maximum(rng, 1.0), 1e-3)
                 lam = lam_meas / np.maximum(rng**2 * cos_el, 1.0)
             else:
                 lam = np.full(len(mem), lam_meas)
-            kappa = lam * (1.0 - pd) / pd
+            kappa = (lam * (1.0 - pd) / pd)[r_m]
             logdet = np.linalg.slogdet(C)[1]
 
             def loglik(vs):
                 # log p(reports | common velocity) + log prior, for each candidate velocity (n_v, 3).
-                y = D[None] - np.einsum("mij,vj->vmi", B, vs)[:, :, None, :]
-                q = np.einsum("vmki,mkij,vmkj->vmk", y, Ci, y)
-                lik = np.exp(-0.5 * (q + logdet[None]) - 1.5 * np.log(2.0 * np.pi))
+                y = D[None] - np.einsum("rij,vj->vri", B, vs)[:, :, None, :]
+                q = np.einsum("vrki,rkij,vrkj->vrk", y, Ci, y)
+                lik = np.exp(-0.5 * (q + logdet[None]) - 1.5 * np.log(2.0 * np.pi)) * live[None]
                 return (np.log(lik.sum(axis=2) + kappa[None]).sum(axis=1)
                         - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)), lik
             # The likelihood of a common velocity is multimodal (a lattice of shifts by one
             # spacing): start from the best of the velocities that pair each member with
             # each report (and zero), at the posterior mode over them, then refine by EM.
-            cands = np.linalg.solve(np.broadcast_to(B[:, None], A.shape), D[..., None])[..., 0].reshape(-1, 3)
+            cands = np.linalg.solve(np.broadcast_to(B[:, None], A.shape), D[..., None])[..., 0][live]
             cands = np.vstack([np.zeros((1, 3)), cands[np.all(np.abs(cands) <= vmax, axis=1)]])
             # Each report comes from at most one member: score a candidate by its best
-            # one-to-one assignment (log-likelihood ratio of a pair against a miss), for the
-            # best max_candidates by the cheaper score that lets members share reports.
+            # one-to-one assignment in each scan (log-likelihood ratio of a pair against a
+            # miss), for the best max_candidates by the cheaper score that lets members share.
             if len(cands) > max_candidates:
                 cands = cands[np.argsort(-loglik(cands)[0], kind="stable")[:max_candidates]]
+            blocks = [(np.flatnonzero(r_s == s_), np.flatnonzero(mask[s_])) for s_ in range(S)]
 
             def assigned_score(vs):
                 _, liks = loglik(vs)
-                gain = np.log(np.maximum(liks, 1e-300)) - np.log(kappa)[None, :, None]
-                out = np.empty(len(vs))
+                gain = np.maximum(np.log(np.maximum(liks, 1e-300)) - np.log(kappa)[None, :, None], 0.0)
+                out = np.zeros(len(vs))
                 for q in range(len(vs)):
-                    r_, c_ = linear_sum_assignment(-np.maximum(gain[q], 0.0))
-                    out[q] = np.maximum(gain[q][r_, c_], 0.0).sum()
+                    for rr_, kk_ in blocks:
+                        g_ = gain[q][np.ix_(rr_, kk_)]
+                        r_, c_ = linear_sum_assignment(-g_)
+                        out[q] += g_[r_, c_].sum()
                 return out - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)
 
             score = assigned_score(cands)
@@ -1104,10 +1156,13 @@ class Tracker:
             for it in range(10):
                 _, lik = loglik(v[None])
                 lik = lik[0]
-                w = lik / (lik.sum(axis=1, keepdims=True) + kappa[:, None])
+                # E-step: each scan's association marginals under the one-to-one constraint.
+                w = np.zeros_like(lik)
+                for rr_, kk_ in blocks:
+                    w[np.ix_(rr_, kk_)] = association_marginals_bp(lik[np.ix_(rr_, kk_)] / np.maximum(kappa[rr_], 1e-300)[:, None])[0]
                 # M-step: information-weighted least squares of the common velocity.
-                Im = np.einsum("mk,mkij->mij", w, A)
-                bm = np.einsum("mk,mki->mi", w, BD)
+                Im = np.einsum("rk,rkij->rij", w, A)
+                bm = np.einsum("rk,rki->ri", w, BD)
                 I_all, b_all = Im.sum(0), bm.sum(0)
                 v_new = np.linalg.solve(I_all + P0i, b_all)
                 if np.max(np.abs(v_new - v)) < 1e-3:
@@ -1124,22 +1179,47 @@ class Tracker:
             best = assigned_score(v[None])[0]
             if far.any() and np.max(score[far]) > best - np.log(gp / (1.0 - gp)):
                 self.stats["cohort_ambiguous"] += 1
+                if S == 1 and ip["cohort_hold"]:
+                    # Hold the decision: these members take no report of this scan, and the
+                    # reports they could have made start no track; the next scan is registered
+                    # together with this one (a lattice shift that fits one scan's noise seldom
+                    # fits two, and a member missed in one is seldom missed in both).
+                    h = self._next_hold
+                    self._next_hold += 1
+                    self._holds[h] = (t, Z[js].copy(), RZ[js].copy(), sensor.id)
+                    c["hold"][rows_m] = h
+                    held_rows[rows_m] = True
+                    held_dets[det_of_z[js]] = True
+                    self.stats["cohort_held"] += len(mem)
+                else:
+                    c["hold"][rows_m] = -1
                 continue
-            wsum = w.sum(axis=1)
-            has = wsum > 0.5  # members whose report this scan most likely holds
+            c["hold"][rows_m] = -1
+            # Per member: its information and pair scores summed over its scans.
+            Im_m = np.zeros((len(mem), 3, 3))
+            bm_m = np.zeros((len(mem), 3))
+            np.add.at(Im_m, r_m, Im)
+            np.add.at(bm_m, r_m, bm)
+            has = np.zeros(len(mem), bool)
+            now = r_s == 0
+            has[r_m[now]] = w[now].sum(axis=1) > 0.5  # members whose report this scan most likely holds
             if has.sum() < need + 1:
                 continue
             # Members' own displacement velocities and their noise: the spread not explained by noise.
-            Im_h, bm_h = Im[has], bm[has]
+            Im_h, bm_h = Im_m[has], bm_m[has]
             u = np.linalg.solve(Im_h, bm_h[..., None])[..., 0]
             Cu = np.linalg.inv(Im_h)
             Su = np.cov(u.T, bias=False).reshape(3, 3) - Cu.mean(axis=0)
             ev, evec = np.linalg.eigh(0.5 * (Su + Su.T))
             spread = (evec * np.maximum(ev, 0.0)) @ evec.T + sigma_f**2 * np.eye(3)
             # Pair scores (gradients of the pair log-likelihood at v) and their spread.
-            sc_mj = BD - (A @ v)  # (m, k, 3)
-            sbar = np.einsum("mk,mki->mi", w, sc_mj)
-            Iobs_m = Im - (np.einsum("mk,mki,mkj->mij", w, sc_mj, sc_mj) - sbar[:, :, None] * sbar[:, None, :])
+            sc_mj = BD - (A @ v)  # (r, k, 3)
+            sbar_r = np.einsum("rk,rki->ri", w, sc_mj)
+            Iobs_r = Im - (np.einsum("rk,rki,rkj->rij", w, sc_mj, sc_mj) - sbar_r[:, :, None] * sbar_r[:, None, :])
+            Iobs_m = np.zeros((len(mem), 3, 3))
+            sbar = np.zeros((len(mem), 3))
+            np.add.at(Iobs_m, r_m, Iobs_r)
+            np.add.at(sbar, r_m, sbar_r)
             I_obs = Iobs_m.sum(0)
             for a in range(len(mem)):
                 # The others' posterior of the common velocity (population prior included),
@@ -1172,6 +1252,7 @@ class Tracker:
                 P = P - K @ P[..., 3:6, :]
                 c["x"][row], c["P"][row] = x, 0.5 * (P + np.swapaxes(P, -1, -2))
                 self.stats["cohort_velocity"] += 1
+        return held_rows, held_dets
 
     def _vertical_scale(self, c):
         """Each track's factor (n,) on the up-axis process noise, or None when not adapted."""
@@ -1929,6 +2010,7 @@ class Tracker:
             # The birth position and its covariance (Tracker._cohort_velocity).
             p0=np.array([b.x[:3] for b in born], float).reshape(k, 3),
             R0=np.array([b.P[:3, :3] for b in born], float).reshape(k, 3, 3),
+            hold=np.full(k, -1, np.int64),
             t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
             log_qv=np.zeros(k), dz_sum=np.zeros(k), dz_var=np.zeros(k),
             span_lw=np.full((k, self._n_cams, len(self._span_log_m)), -np.log(len(self._span_log_m))),
