@@ -970,11 +970,20 @@ class Tracker:
         * mode: the likelihood is multimodal (shifts by one spacing), so the start is the
           best of the velocities pairing each member with each report (and 0), scored by
           the best one-to-one assignment of reports to members plus the prior; then EM
-          (weights :math:`w_{mj} \propto N(z_j; p_m + v\Delta t_m, C_{mj})`, against
-          :math:`\kappa_m` for a miss; M-step the information-weighted least squares);
+          (E-step: the one-to-one association marginals of the ratios
+          :math:`N(z_j; p_m + v\Delta t_m, C_{mj}) / \kappa_m`, by loopy belief propagation,
+          :func:`~droneshield.tracking.association.association_marginals_bp`; M-step the
+          information-weighted least squares);
         * identified only if no candidate outside the ``gate_probability`` chi-square gate
           of the mode scores within :math:`\ln(P_G / (1 - P_G))` of it
-          (``stats["cohort_ambiguous"]`` counts the rest);
+          (``stats["cohort_ambiguous"]`` counts the rest). An ambiguous cohort is held
+          (``init.cohort_hold``; ``stats["cohort_held"]`` counts the members): its members
+          take no report of the scan, the reports within their reach start no track, and at
+          the sensor's next scan the cohort is registered on both scans (each scan's
+          association independent given v; one-to-one within each scan). At most one scan
+          is held;
+        * cohort links reach ``init.cohort_radius_m`` (default twice ``group_radius_m``), so
+          a chain stays one cohort across a member the first scan missed;
         * each member's new prior is the *other* members' posterior :math:`N(m_{-i},
           C_{-i} + \Sigma_\delta)` (its own report is not counted twice), with
           :math:`C_{-i}^{-1}` the observed information (Louis: each member's complete-data
@@ -989,7 +998,8 @@ class Tracker:
           every IMM mode (negative part of W clipped: where the cohort knows less than
           the prior, the prior stays). ``stats["cohort_velocity"]`` counts the members.
 
-        Frame: ENU m, m/s. ``init.cohort_velocity: false`` disables.
+        Frame: ENU m, m/s. ``init.cohort_velocity: false`` disables. Returns ``None`` or
+        ``(held_rows (N,) bool, held_dets (len(dets),) bool)`` for the scan's association.
         """
         ip = self.config.init
         radius = float(ip["group_radius_m"])
