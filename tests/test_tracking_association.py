@@ -166,3 +166,25 @@ def test_bp_marginals_reject_bad_input_and_accept_empty_problems():
             association_marginals_bp(bad)
     P, miss = association_marginals_bp(np.zeros((2, 0)))
     assert P.shape == (2, 0) and np.all(miss == 1.0)
+
+
+def test_bp_marginals_warm_started_from_converged_messages_agree_and_return_them():
+    rng = np.random.default_rng(8)
+    psi = np.exp(rng.normal(0.0, 3.0, (6, 8)))
+    P, miss = association_marginals_bp(psi, tol=1e-12)
+    P1, miss1, nu = association_marginals_bp(psi, tol=1e-12, messages=np.ones((6, 8)))
+    assert np.allclose(P1, P) and np.allclose(miss1, miss)
+    # restarting from the converged messages of a slightly different problem converges to the same answer
+    P2, _, _ = association_marginals_bp(psi * 1.01, tol=1e-12, messages=nu)
+    P3, _ = association_marginals_bp(psi * 1.01, tol=1e-12)
+    assert np.allclose(P2, P3, atol=1e-9)
+
+
+def test_leave_one_out_sums_keep_precision_where_one_entry_dominates():
+    from droneshield.tracking.association import _leave_one_out_sum
+
+    a = np.array([[1e200, 1.0, 2.0], [3.0, 4.0, 5.0]])
+    got = _leave_one_out_sum(a, axis=1)
+    assert np.allclose(got, [[3.0, 1e200 + 2.0, 1e200 + 1.0], [9.0, 8.0, 7.0]], rtol=1e-15)
+    assert got[0, 0] == 3.0  # a.sum() - a would give 0
+    assert np.allclose(_leave_one_out_sum(a, axis=0), [[3.0, 4.0, 5.0], [1e200, 1.0, 2.0]], rtol=1e-15)

@@ -134,18 +134,29 @@ def pair_llr(problem: AssociationProblem) -> np.ndarray:
 
 
 def _leave_one_out_sum(a: np.ndarray, axis: int) -> np.ndarray:
-    """Sum over ``axis`` of every entry but the one in place, for non-negative ``a``, from
-    prefix and suffix sums (``a.sum() - a`` cancels catastrophically when one entry
-    dominates, the usual case for a likelihood ratio)."""
-    a = np.moveaxis(a, axis, -1)
-    left = np.cumsum(a, axis=-1)
-    right = np.cumsum(a[..., ::-1], axis=-1)[..., ::-1]
-    zero = np.zeros(a.shape[:-1] + (1,))
-    out = np.concatenate([zero, left[..., :-1]], axis=-1) + np.concatenate([right[..., 1:], zero], axis=-1)
-    return np.moveaxis(out, -1, axis)
+    """Sum over ``axis`` of every entry but the one in place, for non-negative 2-D ``a``.
+
+    ``a.sum() - a`` cancels catastrophically only at an entry that dominates its line (the
+    usual case for a likelihood ratio): there the sum of the others is taken directly, with
+    that entry zeroed. Elsewhere the total exceeds the entry by at least the line's largest,
+    so the subtraction keeps full relative precision."""
+    total = a.sum(axis=axis, keepdims=True)
+    out = total - a
+    top = np.argmax(a, axis=axis)
+    if axis == 1:
+        rows = np.arange(a.shape[0])
+        b = a.copy()
+        b[rows, top] = 0.0
+        out[rows, top] = b.sum(axis=1)
+    else:
+        cols = np.arange(a.shape[1])
+        b = a.copy()
+        b[top, cols] = 0.0
+        out[top, cols] = b.sum(axis=0)
+    return out
 
 
-def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500):
+def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500, messages=None):
     r"""Marginal association probabilities under the one-to-one constraint, by belief propagation.
 
     ``ratio`` (m, k), non-negative: :math:`\psi_{ij}`, the likelihood ratio of
@@ -168,6 +179,10 @@ def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500):
     sums never exceed 1, nor (to the tolerance) column sums. Without the constraint,
     :math:`\psi_{ij} / (1 + \sum_{j'} \psi_{ij'})`, two targets can each take most of
     one measurement.
+
+    ``messages`` (m, k): a start for :math:`\nu` (default all 1), e.g. the converged messages
+    of a nearby problem (an EM loop whose ratios change a little per iteration); the
+    converged messages are then returned as a third value.
     """
     psi = np.asarray(ratio, dtype=float)
     if psi.ndim != 2:
@@ -178,7 +193,7 @@ def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500):
     if m == 0 or k == 0:
         return np.zeros((m, k)), np.ones(m)
     psi = np.minimum(psi, 1e200)
-    nu = np.ones((m, k))
+    nu = np.ones((m, k)) if messages is None else np.array(messages, dtype=float).reshape(m, k)
     for _ in range(int(max_iter)):
         mu = psi / (1.0 + _leave_one_out_sum(psi * nu, axis=1))
         nu_new = 1.0 / (1.0 + _leave_one_out_sum(mu, axis=0))
@@ -188,6 +203,8 @@ def association_marginals_bp(ratio, tol: float = 1e-10, max_iter: int = 500):
             break
     s = psi * nu
     den = 1.0 + s.sum(axis=1)
+    if messages is not None:
+        return s / den[:, None], 1.0 / den, nu
     return s / den[:, None], 1.0 / den
 
 

@@ -1037,6 +1037,7 @@ class Tracker:
         from scipy.spatial import cKDTree
 
         max_candidates = 64
+        max_anchors = 16
         # Links up to cohort_radius_m (default twice group_radius_m): a chain of members stays
         # one cohort across a member the first scan missed.
         link = 2.0 * radius if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
@@ -1105,10 +1106,10 @@ class Tracker:
                 if len(ms):
                     scans.append((rec[0], rec[1], rec[2], ms))
             S = len(scans)
-            K = max(len(s[1]) for s in scans)
-            Zs = np.zeros((S, K, 3))
-            Rs = np.broadcast_to(np.eye(3), (S, K, 3, 3)).copy()
-            mask = np.zeros((S, K), bool)
+            n_rep = max(len(s[1]) for s in scans)
+            Zs = np.zeros((S, n_rep, 3))
+            Rs = np.broadcast_to(np.eye(3), (S, n_rep, 3, 3)).copy()
+            mask = np.zeros((S, n_rep), bool)
             for s_, (_, zz, rr, _) in enumerate(scans):
                 Zs[s_, :len(zz)], Rs[s_, :len(zz)], mask[s_, :len(zz)] = zz, rr, True
             r_m = np.concatenate([s[3] for s in scans])  # member of each pseudo-member
@@ -1141,7 +1142,14 @@ class Tracker:
             # The likelihood of a common velocity is multimodal (a lattice of shifts by one
             # spacing): start from the best of the velocities that pair each member with
             # each report (and zero), at the posterior mode over them, then refine by EM.
-            cands = np.linalg.solve(np.broadcast_to(B[:, None], A.shape), D[..., None])[..., 0][live]
+            # (in a large cohort, from the pairs of its max_anchors best-located members only:
+            # each member pairs with its own report, so the truth's neighbourhood is among them,
+            # and the cost stays linear in the cohort's size)
+            anchor = live.copy()
+            if len(mem) > max_anchors:
+                best_m = np.argsort(np.trace(Cp, axis1=1, axis2=2), kind="stable")[:max_anchors]
+                anchor &= np.isin(r_m, best_m)[:, None]
+            cands = np.linalg.solve(np.broadcast_to(B[:, None], A.shape), D[..., None])[..., 0][anchor]
             cands = np.vstack([np.zeros((1, 3)), cands[np.all(np.abs(cands) <= vmax, axis=1)]])
             # Each report comes from at most one member: score a candidate by its best
             # one-to-one assignment in each scan (log-likelihood ratio of a pair against a
@@ -1161,15 +1169,31 @@ class Tracker:
                         out[q] += g_[r_, c_].sum()
                 return out - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)
 
-            score = assigned_score(cands)
+            # Branch and bound: the shared score less sum(log kappa) bounds the one-to-one
+            # score from above (log(1 + sum_k psi_k) >= max(0, log psi_k) per member), so in
+            # the order of that bound the assignments stop where the bound falls more than the
+            # ambiguity margin below the best score found: no later candidate can be the best
+            # or its rival (those the final test needs are scored there).
+            margin = np.log(float(self.config.gate_probability) / (1.0 - float(self.config.gate_probability)))
+            upper = loglik(cands)[0] - np.log(kappa).sum()
+            score = np.full(len(cands), -np.inf)
+            run = -np.inf
+            for q in np.argsort(-upper, kind="stable").tolist():
+                if upper[q] < run - margin:
+                    break
+                score[q] = assigned_score(cands[q:q + 1])[0]
+                run = max(run, score[q])
             v = cands[int(np.argmax(score))]
+            msgs = [np.ones((len(rr_), len(kk_))) for rr_, kk_ in blocks]  # BP messages, warm across EM steps
             for it in range(10):
                 _, lik = loglik(v[None])
                 lik = lik[0]
                 # E-step: each scan's association marginals under the one-to-one constraint.
                 w = np.zeros_like(lik)
-                for rr_, kk_ in blocks:
-                    w[np.ix_(rr_, kk_)] = association_marginals_bp(lik[np.ix_(rr_, kk_)] / np.maximum(kappa[rr_], 1e-300)[:, None])[0]
+                for b_, (rr_, kk_) in enumerate(blocks):
+                    ix = np.ix_(rr_, kk_)
+                    w[ix], _, msgs[b_] = association_marginals_bp(lik[ix] / np.maximum(kappa[rr_], 1e-300)[:, None],
+                                                                  tol=1e-6, messages=msgs[b_])
                 # M-step: information-weighted least squares of the common velocity.
                 Im = np.einsum("rk,rkij->rij", w, A)
                 bm = np.einsum("rk,rki->ri", w, BD)
@@ -1187,7 +1211,10 @@ class Tracker:
             dv = cands - v
             far = np.einsum("vi,ij,vj->v", dv, np.linalg.inv(Cv_all), dv) > chi2_gate(3, gp)
             best = assigned_score(v[None])[0]
-            if far.any() and np.max(score[far]) > best - np.log(gp / (1.0 - gp)):
+            late = ~np.isfinite(score) & far & (upper > best - margin)
+            if late.any():
+                score[late] = assigned_score(cands[late])
+            if far.any() and np.max(score[far]) > best - margin:
                 self.stats["cohort_ambiguous"] += 1
                 if S == 1 and ip["cohort_hold"]:
                     # Hold the decision: these members take no report of this scan, and the
