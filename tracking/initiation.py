@@ -218,7 +218,9 @@ def triangulate(
     models = []
     for det in detections:
         model, z = measurement_for(sensors[det.sensor], [det])
-        models.append((model, np.asarray(z, float).reshape(1, -1), _cv_transition(float(det.t) - t_ref_s)))
+        Rm = np.asarray(model.R(), float)
+        Ri = np.linalg.inv(Rm[0] if Rm.ndim == 3 else Rm)  # the noise does not depend on the state
+        models.append((model, np.asarray(z, float).reshape(1, -1), _cv_transition(float(det.t) - t_ref_s), Ri))
     x = np.zeros(6) if x0 is None else np.array(x0, float)
     prior_info = np.zeros((6, 6))
     sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else float(velocity_sigma_vertical_mps)
@@ -235,13 +237,10 @@ def triangulate(
         info = prior_info.copy()
         grad = prior_info @ (prior_mean - x)
         cost = 0.0
-        for model, z, F in models:
+        for model, z, F, Ri in models:
             xk = (F @ x)[None, :]
             r = model.residual(z, model.h(xk))[0]
             H = model.jacobian(xk)[0] @ F
-            Rm = np.asarray(model.R(), float)
-            Rm = Rm[0] if Rm.ndim == 3 else Rm
-            Ri = np.linalg.inv(Rm)
             info += H.T @ Ri @ H
             grad += H.T @ Ri @ r
             cost += float(r @ Ri @ r)
@@ -257,13 +256,10 @@ def triangulate(
     cost = float(dx @ prior_info @ dx)
     info = prior_info.copy()
     dof = -3 + (1 if height_prior is not None else 0)
-    for model, z, F in models:
+    for model, z, F, Ri in models:
         xk = (F @ x)[None, :]
         r = model.residual(z, model.h(xk))[0]
         H = model.jacobian(xk)[0] @ F
-        Rm = np.asarray(model.R(), float)
-        Rm = Rm[0] if Rm.ndim == 3 else Rm
-        Ri = np.linalg.inv(Rm)
         info += H.T @ Ri @ H
         cost += float(r @ Ri @ r)
         dof += len(r)
