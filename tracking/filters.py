@@ -90,10 +90,13 @@ def _positive_definite(P: np.ndarray) -> np.ndarray:
     and every row of a batch that factors, is returned as it was, bit for bit.
     """
     P = _sym(P)
+    try:
+        np.linalg.cholesky(P)  # the usual case: one batched factorisation, nothing to mend
+        return P
+    except np.linalg.LinAlgError:
+        pass
     _, jit = cholesky_with_jitter(P)
-    if jit.any():
-        P = P + jit[:, None, None] * np.eye(P.shape[-1])
-    return P
+    return P + jit[:, None, None] * np.eye(P.shape[-1])
 
 
 def cholesky_with_jitter(A: np.ndarray, rel_floor: float = 1e-12):

@@ -1154,12 +1154,14 @@ class Tracker:
             # Each report comes from at most one member: score a candidate by its best
             # one-to-one assignment in each scan (log-likelihood ratio of a pair against a
             # miss), for the best max_candidates by the cheaper score that lets members share.
+            ll_c, lik_c = loglik(cands)
             if len(cands) > max_candidates:
-                cands = cands[np.argsort(-loglik(cands)[0], kind="stable")[:max_candidates]]
+                keep = np.argsort(-ll_c, kind="stable")[:max_candidates]
+                cands, ll_c, lik_c = cands[keep], ll_c[keep], lik_c[keep]
             blocks = [(np.flatnonzero(r_s == s_), np.flatnonzero(mask[s_])) for s_ in range(S)]
 
-            def assigned_score(vs):
-                _, liks = loglik(vs)
+            def assigned_score(vs, liks):
+                # (liks: loglik(vs)[1], the pair likelihoods of each candidate)
                 gain = np.maximum(np.log(np.maximum(liks, 1e-300)) - np.log(kappa)[None, :, None], 0.0)
                 out = np.zeros(len(vs))
                 for q in range(len(vs)):
@@ -1174,14 +1176,15 @@ class Tracker:
             # the order of that bound the assignments stop where the bound falls more than the
             # ambiguity margin below the best score found: no later candidate can be the best
             # or its rival (those the final test needs are scored there).
-            margin = np.log(float(self.config.gate_probability) / (1.0 - float(self.config.gate_probability)))
-            upper = loglik(cands)[0] - np.log(kappa).sum()
+            gp = float(self.config.gate_probability)
+            margin = np.log(gp / (1.0 - gp))
+            upper = ll_c - np.log(kappa).sum()
             score = np.full(len(cands), -np.inf)
             run = -np.inf
             for q in np.argsort(-upper, kind="stable").tolist():
                 if upper[q] < run - margin:
                     break
-                score[q] = assigned_score(cands[q:q + 1])[0]
+                score[q] = assigned_score(cands[q:q + 1], lik_c[q:q + 1])[0]
                 run = max(run, score[q])
             v = cands[int(np.argmax(score))]
             msgs = [np.ones((len(rr_), len(kk_))) for rr_, kk_ in blocks]  # BP messages, warm across EM steps
@@ -1206,14 +1209,13 @@ class Tracker:
             # Identified only if no distinct velocity (outside the gate of the estimate's
             # covariance) explains the reports nearly as well: posterior odds of the best
             # mode against any rival at least gate_probability / (1 - gate_probability).
-            gp = float(self.config.gate_probability)
             Cv_all = np.linalg.inv(I_all + P0i)
             dv = cands - v
             far = np.einsum("vi,ij,vj->v", dv, np.linalg.inv(Cv_all), dv) > chi2_gate(3, gp)
-            best = assigned_score(v[None])[0]
+            best = assigned_score(v[None], loglik(v[None])[1])[0]
             late = ~np.isfinite(score) & far & (upper > best - margin)
             if late.any():
-                score[late] = assigned_score(cands[late])
+                score[late] = assigned_score(cands[late], lik_c[late])
             if far.any() and np.max(score[far]) > best - margin:
                 self.stats["cohort_ambiguous"] += 1
                 if S == 1 and ip["cohort_hold"]:
