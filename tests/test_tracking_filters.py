@@ -429,3 +429,23 @@ def test_tracker_estimator_gives_chosen_rows_the_one_step_update():
     np.testing.assert_allclose(out["x"][1], one.x[0])
     np.testing.assert_allclose(ll, [it.log_likelihood[0], one.log_likelihood[0]])
     assert est.filter.iterate_spread_rad == 0.25  # restored
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_nis_and_log_determinant_match_the_cholesky_factor_and_mend_what_does_not_factor(m):
+    from droneshield.tracking.filters import nis_logdet
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(m)
+    A = rng.normal(size=(200, m, m))
+    S = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(m)
+    y = rng.normal(size=(200, m))
+    S[7] = 0.0  # not positive definite: mended with jitter, not a crash
+    nis, logdet, jitter = nis_logdet(y, S)
+    good = np.arange(200) != 7
+    ref_nis = np.einsum("ni,ni->n", y[good], np.linalg.solve(S[good], y[good][..., None])[..., 0])
+    np.testing.assert_allclose(nis[good], ref_nis, rtol=1e-9)
+    np.testing.assert_allclose(logdet[good], np.linalg.slogdet(S[good])[1], rtol=1e-9, atol=1e-12)
+    ll = -0.5 * (nis + logdet + m * np.log(2 * np.pi))
+    assert np.isclose(ll[0], multivariate_normal(np.zeros(m), S[0]).logpdf(y[0]))
+    assert jitter[7] > 0 and np.all(jitter[good] == 0) and np.isfinite(nis[7]) and np.isfinite(logdet[7])

@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 from _tracking_helpers import by_time, passive_site, radar, simulate
-from droneshield.core.types import Detection, Site
+from droneshield.core.types import Detection, Sensor, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
 from droneshield.tracking.scoring import DELETED, wald_thresholds
 from scipy.stats import chi2
@@ -1123,3 +1123,57 @@ def test_vertical_noise_config_is_validated():
         TrackerConfig(vertical_noise={"min_scale": 2.0})
     with pytest.raises(ValueError, match="unknown vertical_noise keys"):
         TrackerConfig(vertical_noise={"level": 1.0})
+
+
+def test_the_gate_shares_each_tracks_linearisation_and_matches_the_per_pair_gate():
+    # With an additive-noise filter and one sensor's reports (rows differing in noise
+    # only), the gate linearises each track once and forms every pair from it. A filter
+    # that does not declare additive noise takes the per-pair path; both must track alike
+    # (passive bearings with clutter, acoustic delay, radar; IMM modes; per-report sigmas).
+    from droneshield.tracking.filters import EKF
+
+    class CountingEKF(EKF):
+        rows = 0
+
+        def innovation(self, meas, x, P, z):
+            self.rows += len(np.atleast_2d(x))
+            return super().innovation(meas, x, P, z)
+
+    class PerPairEKF(CountingEKF):
+        additive_noise = False
+
+    site = Site(sensors=passive_site().sensors + (radar("r1", (700.0, 500.0, 0.0), clutter=2.0),))
+    targets = [((300.0 + 200.0 * k, 400.0 + 90.0 * k, 60.0 + 10.0 * k), (4.0 - k, 2.0, 0.0)) for k in range(5)]
+    dets = simulate(site, targets, 12.0, clutter=3, seed=4)
+    dets = [dataclasses.replace(d, sigma_az_deg=0.5 + (i % 3) * 0.4) if d.sensor.startswith("rf") else d
+            for i, d in enumerate(dets)]
+    runs = []
+    filters = (CountingEKF(), PerPairEKF())
+    for f in filters:
+        tracker = Tracker(site, filter=f)
+        runs.append([s for b in by_time(dets) for s in tracker.process(b)])
+    shared, per_pair = runs
+    assert filters[0].rows < 0.8 * filters[1].rows  # the gate linearised fewer rows
+    assert len(shared) == len(per_pair) > 20
+    for a, b in zip(shared, per_pair):
+        assert (a.track, a.t, a.detections) == (b.track, b.t, b.detections)
+        np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(a.covariance, b.covariance, rtol=1e-6, atol=1e-6)
+
+
+def test_only_rows_that_share_their_geometry_count_as_row_invariant():
+    from droneshield.tracking.measurements import AzimuthModel, BBoxSizeModel
+
+    s = passive_site().sensors[0]
+    m = AzimuthModel(s.position_array, np.array([0.01, 0.02, 0.03]))
+    assert m.n_rows == 3 and m.prediction_row_invariant()
+    moved = AzimuthModel(np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [5.0, 0.0, 2.0]]), np.array([0.01, 0.02, 0.03]))
+    assert not moved.prediction_row_invariant()
+    assert moved.take([0, 1]).prediction_row_invariant()
+    from droneshield.core.types import Intrinsics, Orientation
+
+    cam = Sensor("c1", "camera", (0.0, 0.0, 2.0), orientation=Orientation(0.0, 5.0, 0.0),
+                 intrinsics=Intrinsics(1000.0, 1000.0, 640.0, 360.0, 1280, 720), sigma_px=2.0)
+    sizes = BBoxSizeModel(cam.camera_model(), np.array([0.45, 0.45, 1.2]), np.array([10.0, 12.0, 30.0]), np.array([2.0, 2.0, 2.0]))
+    assert not sizes.prediction_row_invariant()
+    assert sizes.take([0, 1]).prediction_row_invariant()

@@ -74,6 +74,12 @@ class Filter(Protocol):
     def innovation(self, meas: Any, x: np.ndarray, P: np.ndarray, z: np.ndarray) -> tuple: ...
 
 
+# A filter whose class sets ``additive_noise = True`` promises that ``innovation`` returns
+# ``y = z - zhat(x, P)`` (wrapped) and ``S = A(x, P) + R``, with ``zhat`` and ``A`` independent
+# of ``z`` and ``R``: the tracker's gate then computes them once per track and forms each
+# (track, detection) pair's innovation from them, instead of linearising every pair.
+
+
 def _sym(A: np.ndarray) -> np.ndarray:
     return 0.5 * (A + np.swapaxes(A, -1, -2))
 
@@ -160,6 +166,43 @@ def lower_inverse(L: np.ndarray) -> np.ndarray:
     return Linv
 
 
+def nis_logdet(y: np.ndarray, S: np.ndarray):
+    """NIS ``y^T S^-1 y``, ``log det S`` and the jitter each row needed, for (n, m) ``y``, (n, m, m) ``S``.
+
+    Gating evaluates this for every (track, mode, detection) pair. For m <= 2 the
+    well-conditioned rows take the closed forms (``det S > 1e-9 prod diag S``: the
+    Cholesky factor exists, the same numbers within rounding); the others, and every
+    row for m > 2, are factored by :func:`cholesky_with_jitter`.
+    """
+    y = np.asarray(y, float)
+    S = _sym(np.asarray(S, float))
+    n, m = y.shape
+    nis, logdet, jitter = np.empty(n), np.empty(n), np.zeros(n)
+    rest = np.ones(n, bool)
+    if m == 1:
+        a = S[:, 0, 0]
+        good = np.isfinite(a) & (a > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            nis[good] = y[good, 0] ** 2 / a[good]
+            logdet[good] = np.log(a[good])
+        rest = ~good
+    elif m == 2:
+        a, b, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+        with np.errstate(over="ignore", invalid="ignore"):
+            det = a * d - b * b
+            good = np.isfinite(det) & (a > 0) & (d > 0) & (det > 1e-9 * a * d)
+        y0, y1, ag, bg, dg, detg = y[good, 0], y[good, 1], a[good], b[good], d[good], det[good]
+        nis[good] = (dg * y0 * y0 - 2.0 * bg * y0 * y1 + ag * y1 * y1) / detg
+        logdet[good] = np.log(detg)
+        rest = ~good
+    if rest.any():
+        L, jitter[rest] = cholesky_with_jitter(S[rest])
+        w = np.linalg.solve(L, y[rest][..., None])[..., 0]
+        nis[rest] = np.einsum("ni,ni->n", w, w)
+        logdet[rest] = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
+    return nis, logdet, jitter
+
+
 def gaussian_log_likelihood(y: np.ndarray, L: np.ndarray, Linv: np.ndarray | None = None):
     """Log N(y; 0, S) and NIS for innovations ``y`` (n, m) with ``S = L L^T``."""
     w = _mv(lower_inverse(L) if Linv is None else Linv, y)
@@ -208,6 +251,7 @@ class EKF:
     """
 
     name = "ekf"
+    additive_noise = True  # S = H P H^T + R (see Filter)
 
     def __init__(self, iterate_spread_rad: float | None = 0.25, max_iterations: int = 10):
         if iterate_spread_rad is not None and not iterate_spread_rad > 0:
@@ -366,6 +410,7 @@ class UKF:
     """
 
     name = "ukf"
+    additive_noise = True  # S = sum W (Z - zhat)(Z - zhat)^T + R (see Filter)
 
     def __init__(self, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0):
         if not alpha > 0:

@@ -157,6 +157,24 @@ class _RowModel:
         if len(sizes) > 1:
             raise ValueError(f"{type(self).__name__}: per-row parameters disagree in length: {sorted(sizes)}")
 
+    #: per-row arrays that set only the noise R, not the prediction h(x) or its Jacobian
+    _noise_arrays: Tuple[str, ...] = ("sigma",)
+
+    def prediction_row_invariant(self) -> bool:
+        """True if every row predicts the same ``h(x)`` and Jacobian (rows differ in R only).
+
+        Holds for one sensor's scan: the geometry arrays (sensor position, camera
+        intrinsics, speed of sound) repeat on every row and only the noise varies.
+        The tracker's gate then linearises each track once, not once per pair.
+        """
+        for a in self._row_arrays:
+            if a in self._noise_arrays:
+                continue
+            arr = getattr(self, a)
+            if arr.shape[0] > 1 and not np.array_equal(arr, np.broadcast_to(arr[:1], arr.shape)):
+                return False
+        return True
+
     def take(self, index) -> "_RowModel":
         """A model for the selected rows (integer or boolean index)."""
         out = copy.copy(self)

@@ -50,7 +50,7 @@ from droneshield.core.types import Detection, Site, TrackState
 
 from .association import Assignment, AssociationProblem, association_marginals_bp, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
-from .filters import cholesky_with_jitter
+from .filters import nis_logdet
 from .initiation import NewTrack, single_point
 from .measurements import range_beyond_sensor
 from .scoring import (
@@ -1443,11 +1443,21 @@ class Tracker:
         R_all = R_all if R_all.ndim == 3 else R_all[None]
         rdiag = np.diagonal(R_all, axis1=1, axis2=2)
         scale = np.sqrt(rdiag.max(axis=0))
+        # Each track's mode-matched predictions, once: y0 (N, M, dim) is the combined
+        # prediction's offset from each mode's own, S0 = A + R0 its innovation covariance
+        # with the first report's noise R0.
+        shared = (
+            getattr(self._est.filter, "additive_noise", False)
+            and getattr(meas_all, "prediction_row_invariant", lambda: False)()
+        )
+        y0 = S0 = None
+        if cfg.spatial_gate or shared:
+            y0, S0, logc0 = self._est.mode_innovations(pred, meas0, zhat)
+            R0m = np.asarray(meas0.R(), float).reshape(-1, dim, dim)[0]
         if cfg.spatial_gate:
             # The ball must hold every mode's gate ellipse (see below): each mode's own
             # predicted measurement is offset from the combined one by y0.
-            y0, S0, _ = self._est.mode_innovations(pred, meas0, zhat)
-            R0 = np.diagonal(np.asarray(meas0.R(), float).reshape(-1, dim, dim)[0])
+            R0 = np.diagonal(R0m)
             sdiag = np.diagonal(S0, axis1=-2, axis2=-1) + (rdiag.max(axis=0) - R0)
             off = np.linalg.norm(np.where(np.isfinite(y0), y0, 0.0) / scale, axis=-1)
             radius = np.max(off + np.sqrt(gamma * np.max(sdiag / scale**2, axis=-1)), axis=1) * 1.0001
@@ -1461,7 +1471,6 @@ class Tracker:
         if len(pt) == 0:
             e = np.zeros(0)
             return pt, pdet, e, e.copy(), covered
-        rows = {k: v[pt] for k, v in pred.items()}
         # An IMM's predicted measurement density is the mixture sum_j c_j N(y_j; 0, S_j),
         # not the Gaussian of its first two moments: a manoeuvre that only the
         # high-noise mode explains lies in that mode's tail-heavy component but outside
@@ -1469,14 +1478,20 @@ class Tracker:
         # gated if it lies inside any mode's chi-square gate (the mixture mass outside
         # this union is at most 1 - gate_probability), and its log-likelihood is the
         # mixture's, as in the IMM update. Without an IMM, M = 1 and this is the usual gate.
-        y, S, logc = self._est.mode_innovations(rows, meas_all.take(pdet), z_all[pdet])
+        if shared:
+            # Every report of the scan predicts the same h(x) and Jacobian and the filter's
+            # noise is additive, so a pair's innovation is y = (z_j - zhat_i) + y0_i (angles
+            # wrapped) and S = (S0_i - R0) + R_j: no pair is linearised again.
+            y = meas_all.residual(z_all[pdet][:, None, :] - zhat[pt][:, None, :] + y0[pt], 0.0)
+            S = S0[pt] + (R_all[pdet] if len(R_all) > 1 else R_all)[:, None] - R0m
+            logc = logc0[pt]
+        else:
+            rows = {k: v[pt] for k, v in pred.items()}
+            y, S, logc = self._est.mode_innovations(rows, meas_all.take(pdet), z_all[pdet])
         # Jitter only the (rare) innovation covariances that do not factor, never crash.
-        L, jitter = cholesky_with_jitter(S.reshape(-1, dim, dim))
-        L = L.reshape(S.shape)
+        nis_m, logdet, jitter = nis_logdet(y.reshape(-1, dim), S.reshape(-1, dim, dim))
+        nis_m, logdet = nis_m.reshape(y.shape[:2]), logdet.reshape(y.shape[:2])
         self.stats["jittered_innovations"] += int(np.count_nonzero(jitter))
-        w = np.linalg.solve(L, y[..., None])[..., 0]
-        nis_m = np.einsum("nmi,nmi->nm", w, w)
-        logdet = 2.0 * np.log(np.diagonal(L, axis1=-2, axis2=-1)).sum(-1)
         ll_m = -0.5 * (nis_m + logdet + dim * np.log(2.0 * np.pi)) + logc
         top = np.max(np.where(np.isfinite(ll_m), ll_m, -np.inf), axis=1, keepdims=True)
         top = np.where(np.isfinite(top), top, 0.0)
