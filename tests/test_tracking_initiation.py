@@ -1,5 +1,6 @@
 """Track initiation: triangulation, ghost rejection, range-parameterised and single-point starts."""
 import numpy as np
+import pytest
 from _tracking_helpers import acoustic, by_time, observe, radar, rf, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker
@@ -334,3 +335,46 @@ def test_range_hypotheses_that_three_sensors_located_are_merged_and_confirm():
         assert e @ np.linalg.solve(on.covariance_array[:2, :2], e) <= chi2.ppf(0.999, 2)
         late += off.t > 12.0
     assert late >= 2
+
+
+def test_batched_triangulation_gives_each_tuple_what_it_gives_alone():
+    # Tuples of different sizes, sensors, report times and priors (azimuth-only with a
+    # height prior, acoustic az/el with emission delay, a moving target), solved at once,
+    # match the one-tuple solutions; a tuple with no position information is flagged, not
+    # raised, and leaves the others alone.
+    from droneshield.tracking.initiation import triangulate_batch
+
+    site = Site(sensors=(rf("a", (0, 0, 2)), rf("b", (1500, 0, 2)), rf("c", (700, 1300, 2)),
+                         acoustic("d", (300, 500, 1)), acoustic("e", (1100, 600, 1))))
+    s = {x.id: x for x in site.sensors}
+    rng = np.random.default_rng(7)
+    tuples, x0s, heights = [], [], []
+    for k, (ids, p, v) in enumerate([
+        ("abc", (450.0, 350.0, 60.0), (0.0, 0.0, 0.0)),
+        ("ab", (900.0, 700.0, 80.0), (5.0, -3.0, 0.0)),
+        ("ade", (600.0, 800.0, 120.0), (-8.0, 2.0, 1.0)),
+        ("bcde", (1000.0, 400.0, 90.0), (3.0, 6.0, 0.0)),
+    ]):
+        p, v = np.array(p), np.array(v)
+        dets = []
+        for j, sid in enumerate(ids):
+            t = 0.1 * j
+            dets.append(Detection(t=t, sensor=sid, id=f"{k}{sid}", **observe(s[sid], p + v * t, v, t, rng)))
+        tuples.append(dets)
+        x0s.append(np.concatenate([p + 25.0, np.zeros(3)]))
+        heights.append(None if any(d.el_deg is not None for d in dets) else (60.0, 150.0))
+    one = [triangulate(site, d, 0.0, x0=x0, height_prior=h) for d, x0, h in zip(tuples, x0s, heights)]
+    # a lone azimuth with no height prior says nothing of the height: singular information
+    tuples.append(tuples[0][:1])
+    x0s.append(x0s[0])
+    heights.append(None)
+    x, P, cost, dof, ok = triangulate_batch(site, tuples, 0.0, x0=np.array(x0s), height_prior=heights)
+    for k, (xk, Pk, ck, dk) in enumerate(one):
+        assert ok[k]
+        np.testing.assert_allclose(x[k], xk, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(P[k], Pk, rtol=1e-8, atol=1e-10)
+        assert np.isclose(cost[k], ck, rtol=1e-8, atol=1e-10) and dof[k] == dk
+    assert [len(t) for t in tuples[:4]] == [3, 2, 3, 4] and dof[1] == 2 + 3 + 1 - 6
+    assert not ok[4] and np.all(np.isnan(x[4])) and np.all(np.isnan(P[4]))
+    with pytest.raises(np.linalg.LinAlgError):
+        triangulate(site, tuples[4], 0.0, x0=x0s[4])

@@ -67,6 +67,7 @@ __all__ = [
     "bearing_of",
     "single_point",
     "triangulate",
+    "triangulate_batch",
 ]
 
 PASSIVE_TYPES = ("rf", "acoustic", "camera")
@@ -173,10 +174,8 @@ def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, orig
     return x, P
 
 
-def _cv_transition(dt: float) -> np.ndarray:
-    F = np.eye(6)
-    F[:3, 3:] = np.eye(3) * dt
-    return F
+#: candidate tuples refined together by the initiator (see AutoInitiator._triangulate_new)
+_REFINE_CHUNK = 32
 
 
 def triangulate(
@@ -210,61 +209,146 @@ def triangulate(
     Gauss–Newton information, priors included), the cost at the solution
     (measurements and priors) and its degrees of freedom (sum of measurement
     dimensions, plus 3 velocity-prior and 1 height-prior pseudo-measurements,
-    minus the 6 state dimensions).
+    minus the 6 state dimensions). Raises ``numpy.linalg.LinAlgError`` where the
+    information matrix is singular. :func:`triangulate_batch` solves many tuples at once.
+    """
+    x, P, cost, dof, ok = triangulate_batch(
+        site,
+        [detections],
+        t_ref_s,
+        x0=None if x0 is None else np.asarray(x0, float)[None],
+        velocity_sigma_mps=velocity_sigma_mps,
+        height_prior=[height_prior],
+        iterations=iterations,
+        velocity_prior_mps=velocity_prior_mps,
+        velocity_sigma_vertical_mps=velocity_sigma_vertical_mps,
+    )
+    if not ok[0]:
+        raise np.linalg.LinAlgError("triangulate: singular information matrix")
+    return x[0], P[0], float(cost[0]), int(dof[0])
+
+
+def _solve_rows(A: np.ndarray, b: np.ndarray):
+    """``A[i]^-1 b[i]`` for each row (b (n, d) vectors or (n, d, k) matrices), and which
+    rows were regular (singular rows give NaN)."""
+    vec = b.ndim == A.ndim - 1
+    try:
+        out = np.linalg.solve(A, b[..., None] if vec else b)
+        return (out[..., 0] if vec else out), np.ones(len(A), bool)
+    except np.linalg.LinAlgError:
+        out, ok = np.full(b.shape, np.nan), np.ones(len(A), bool)
+        for i in range(len(A)):
+            try:
+                out[i] = np.linalg.solve(A[i], b[i])
+            except np.linalg.LinAlgError:
+                ok[i] = False
+        return out, ok
+
+
+def triangulate_batch(
+    site: Site,
+    tuples: Sequence[Sequence[Detection]],
+    t_ref_s: float,
+    x0: np.ndarray | None = None,
+    velocity_sigma_mps: float = 20.0,
+    height_prior: Sequence[tuple[float, float] | None] | tuple[float, float] | None = None,
+    iterations: int = 10,
+    velocity_prior_mps: Sequence[float] | None = None,
+    velocity_sigma_vertical_mps: float | None = None,
+):
+    """:func:`triangulate` of n tuples of detections at once, vectorised over the tuples.
+
+    ``x0`` (n, 6) starting states (default zeros); ``height_prior`` one ``(u0_m, sigma_m)``
+    for all, or a sequence of n (each a pair or None); ``velocity_prior_mps`` (3,) or
+    (n, 3). Each tuple iterates until its own position step is under 0.1 mm (at most
+    ``iterations`` Gauss–Newton steps), as :func:`triangulate` does alone.
+
+    Returns ``(x (n, 6), P (n, 6, 6), cost (n,), dof (n,), ok (n,))``; ``ok`` is False
+    where a tuple's information matrix was singular (its x and P are then NaN).
     """
     from .measurements import measurement_for
 
-    sensors = site.sensors_by_id()
-    models = []
-    for det in detections:
-        model, z = measurement_for(sensors[det.sensor], [det])
-        Rm = np.asarray(model.R(), float)
-        Ri = np.linalg.inv(Rm[0] if Rm.ndim == 3 else Rm)  # the noise does not depend on the state
-        models.append((model, np.asarray(z, float).reshape(1, -1), _cv_transition(float(det.t) - t_ref_s), Ri))
-    x = np.zeros(6) if x0 is None else np.array(x0, float)
-    prior_info = np.zeros((6, 6))
+    tuples = [list(t) for t in tuples]
+    n = len(tuples)
+    x = np.zeros((n, 6)) if x0 is None else np.array(x0, float).reshape(n, 6)
+    if height_prior is None or (len(height_prior) == 2 and not isinstance(height_prior[0], (tuple, list, type(None)))):
+        height_prior = [height_prior] * n
+    if len(height_prior) != n:
+        raise ValueError(f"triangulate_batch: {len(height_prior)} height priors for {n} tuples")
     sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else float(velocity_sigma_vertical_mps)
-    prior_info[3:, 3:] = np.diag([velocity_sigma_mps**-2, velocity_sigma_mps**-2, sv**-2])
-    prior_mean = np.zeros(6)
+    prior_info = np.zeros((n, 6, 6))
+    prior_info[:, 3:, 3:] = np.diag([velocity_sigma_mps**-2, velocity_sigma_mps**-2, sv**-2])
+    prior_mean = np.zeros((n, 6))
     if velocity_prior_mps is not None:
-        prior_mean[3:] = np.asarray(velocity_prior_mps, float)
-    if height_prior is not None:
-        prior_info[2, 2] = 1.0 / height_prior[1] ** 2
-        prior_mean[2] = height_prior[0]
-    cost = np.inf
-    info = prior_info
-    for _ in range(iterations):
+        prior_mean[:, 3:] = np.asarray(velocity_prior_mps, float)
+    dof = np.full(n, -3, dtype=np.int64)
+    for i, hp in enumerate(height_prior):
+        if hp is not None:
+            prior_info[i, 2, 2] = 1.0 / hp[1] ** 2
+            prior_mean[i, 2] = hp[0]
+            dof[i] += 1
+    # The reports, grouped into one measurement model per (sensor, with elevation or not):
+    # each group's model holds its rows' noise; h and the Jacobian are evaluated on all of
+    # the group's rows at once.
+    sensors = site.sensors_by_id()
+    keyed: dict = {}
+    for i, dets in enumerate(tuples):
+        for det in dets:
+            keyed.setdefault((det.sensor, det.el_deg is not None), []).append((i, det))
+    groups = []
+    for (sid, _), rows in keyed.items():
+        model, z = measurement_for(sensors[sid], [d for _, d in rows])
+        Ri = np.linalg.inv(np.asarray(model.R(), float))  # the noise does not depend on the state
+        owner = np.array([i for i, _ in rows], dtype=np.int64)
+        dt = np.array([float(d.t) - t_ref_s for _, d in rows])
+        z = np.asarray(z, float).reshape(len(rows), -1)
+        np.add.at(dof, owner, z.shape[1])
+        groups.append((model, z, Ri, owner, dt))
+
+    def linearise(x):
+        """Information, gradient and measurement cost of every tuple at states x."""
         info = prior_info.copy()
-        grad = prior_info @ (prior_mean - x)
-        cost = 0.0
-        for model, z, F, Ri in models:
-            xk = (F @ x)[None, :]
-            r = model.residual(z, model.h(xk))[0]
-            H = model.jacobian(xk)[0] @ F
-            info += H.T @ Ri @ H
-            grad += H.T @ Ri @ r
-            cost += float(r @ Ri @ r)
-        step = np.linalg.solve(info, grad)
-        x = x + step
-        if np.all(np.abs(step[:3]) < 1e-4):
+        grad = np.einsum("nij,nj->ni", prior_info, prior_mean - x)
+        cost = np.zeros(n)
+        for model, z, Ri, owner, dt in groups:
+            xk = x[owner]  # F(dt) x: constant velocity to each report's time
+            xk[:, :3] += dt[:, None] * xk[:, 3:]
+            r = model.residual(z, model.h(xk))
+            J = np.asarray(model.jacobian(xk), float)
+            H = J.copy()  # J F(dt)
+            H[..., 3:] += dt[:, None, None] * J[..., :3]
+            HtRi = np.swapaxes(H, -1, -2) @ Ri
+            np.add.at(info, owner, HtRi @ H)
+            np.add.at(grad, owner, np.einsum("kij,kj->ki", HtRi, r))
+            np.add.at(cost, owner, np.einsum("ki,kij,kj->k", r, Ri, r))
+        return info, grad, cost
+
+    ok = np.ones(n, bool)
+    active = np.ones(n, bool)
+    for _ in range(iterations):
+        idx = np.flatnonzero(active)
+        if not len(idx):
             break
+        info, grad, _ = linearise(x)
+        step, regular = _solve_rows(info[idx], grad[idx])
+        ok[idx[~regular]] = False
+        x[idx] = x[idx] + step
+        active[idx] = regular & ~np.all(np.abs(step[:, :3]) < 1e-4, axis=1)
     # Final cost at the solution, priors included: the velocity prior's 3 and the height
     # prior's 1 pseudo-measurements count in the degrees of freedom as they do in the
     # cost (with only azimuths the height is fixed by its prior alone, so three
     # azimuths leave one degree of freedom, not zero).
+    info, _, cost = linearise(x)
     dx = x - prior_mean
-    cost = float(dx @ prior_info @ dx)
-    info = prior_info.copy()
-    dof = -3 + (1 if height_prior is not None else 0)
-    for model, z, F, Ri in models:
-        xk = (F @ x)[None, :]
-        r = model.residual(z, model.h(xk))[0]
-        H = model.jacobian(xk)[0] @ F
-        info += H.T @ Ri @ H
-        cost += float(r @ Ri @ r)
-        dof += len(r)
-    P = np.linalg.inv(info)
-    return x, 0.5 * (P + P.T), cost, dof
+    cost = cost + np.einsum("ni,nij,nj->n", dx, prior_info, dx)
+    P = np.full((n, 6, 6), np.nan)
+    good = np.flatnonzero(ok)
+    eye = np.broadcast_to(np.eye(6), (len(good), 6, 6))
+    Pg, regular = _solve_rows(info[good], eye) if len(good) else (eye, np.ones(0, bool))
+    ok[good[~regular]] = False
+    P[good[regular]] = 0.5 * (Pg[regular] + np.swapaxes(Pg[regular], -1, -2))
+    x[~ok] = np.nan
+    return x, P, cost, dof, ok
 
 
 # ---------------------------------------------------------------------------
@@ -580,27 +664,27 @@ class AutoInitiator:
         order = viable[np.argsort(-llr[viable], kind="stable")]
         if p["sd_exact_max"] > 0 and len(order) > 1:
             order = self._sd_order(order, member, llr, int(p["sd_exact_max"]))
-        for c in order:
+        # Each tuple is refined by Gauss-Newton (triangulate_batch) when its turn comes, in
+        # chunks: the next tuples whose bearings are still free are refined together. A
+        # tuple of a chunk that an earlier one's acceptance blocks was refined in vain, but
+        # every result is the one triangulate() gives that tuple alone.
+        refined: dict = {}
+        for pos, c in enumerate(order):
             idx = member[c][member[c] >= 0]
             if used[idx].any():
                 continue
+            if c not in refined:
+                chunk = [c]
+                for c2 in order[pos + 1 :]:
+                    if len(chunk) >= _REFINE_CHUNK:
+                        break
+                    if not used[member[c2][member[c2] >= 0]].any():
+                        chunk.append(c2)
+                refined.update(self._refine(t_s, chunk, member, pts, allb))
+            x, P, cost, dof, regular = refined.pop(c)
             dets = [allb.dets[i] for i in idx]
             has_el = bool(np.isfinite(allb.el[idx]).any())
-            x0 = np.concatenate([pts[c], np.zeros(3)])
-            try:
-                # (a candidate whose Gauss-Newton iterate runs off to infinity overflows on the
-                # way; its non-finite result is rejected below)
-                with np.errstate(over="ignore", invalid="ignore"):
-                    x, P, cost, dof = triangulate(
-                        self.site,
-                        dets,
-                        t_s,
-                        x0=x0,
-                        velocity_sigma_mps=p["velocity_sigma_mps"],
-                        velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
-                        height_prior=None if has_el else (p["height_prior_m"], p["height_sigma_m"]),
-                    )
-            except np.linalg.LinAlgError:
+            if not regular:
                 self.stats["rejected_tuples"] += 1
                 continue
             if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))) or (dof > 0 and cost > chi2.ppf(p["consistency_probability"], dof)):
@@ -625,6 +709,29 @@ class AutoInitiator:
         used_old[:] = used[:n_old]
         used_new[:] = used[n_old:]
         return used_new, used_old, tracks
+
+    def _refine(self, t_s: float, cands, member: np.ndarray, pts: np.ndarray, allb: _Pending) -> dict:
+        """Gauss-Newton refinement of candidate tuples ``cands``, from their intersection points."""
+        p = self.p
+        tuples, heights = [], []
+        for c in cands:
+            idx = member[c][member[c] >= 0]
+            tuples.append([allb.dets[i] for i in idx])
+            heights.append(None if np.isfinite(allb.el[idx]).any() else (p["height_prior_m"], p["height_sigma_m"]))
+        x0 = np.concatenate([pts[np.asarray(cands)], np.zeros((len(cands), 3))], axis=1)
+        # (a candidate whose Gauss-Newton iterate runs off to infinity overflows on the
+        # way; its non-finite result is rejected by the caller)
+        with np.errstate(over="ignore", invalid="ignore"):
+            x, P, cost, dof, ok = triangulate_batch(
+                self.site,
+                tuples,
+                t_s,
+                x0=x0,
+                velocity_sigma_mps=p["velocity_sigma_mps"],
+                velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
+                height_prior=heights,
+            )
+        return {c: (x[k], P[k], float(cost[k]), int(dof[k]), bool(ok[k])) for k, c in enumerate(cands)}
 
     @staticmethod
     def _sd_order(order: np.ndarray, member: np.ndarray, llr: np.ndarray, max_exact: int) -> np.ndarray:
