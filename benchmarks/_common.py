@@ -9,6 +9,7 @@ core whatever else shares the machine. Frame: ENU metres.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -114,18 +115,47 @@ def run_ours(site, batches: Sequence[Sequence[Detection]], config: Any = None, *
     from droneshield.tracking import Tracker
 
     tracker = Tracker(site, config, **overrides)
-    out: list[TrackState] = []
+    kept: list[tuple] = []
     times: list[float] = []
     cpu: list[float] = []
+    # The scenario's detections, truth and earlier runs' results are held in memory by this
+    # harness (a deployment reads its stream and keeps none of it): moved out of the
+    # collector's view for the timed loop, so that its full collections scan what the
+    # tracker holds, not the harness's heap (see _plain).
+    gc.collect()
+    gc.freeze()
+    try:
+        _feed(tracker, batches, kept, times, cpu)
+    finally:
+        gc.unfreeze()
+    out = [TrackState(*k[:-1], extra=dict(k[-1])) for k in kept]
+    out.extend(tracker.flush())
+    return OursRun(out, times, dict(tracker.stats), len(batches), cpu)
+
+
+def _feed(tracker, batches, kept, times, cpu):
     for batch in batches:
         c0 = time.thread_time()
         t0 = time.perf_counter()
         snaps = tracker.process(batch)
         times.append(time.perf_counter() - t0)
         cpu.append(time.thread_time() - c0)
-        out.extend(snaps)
-    out.extend(tracker.flush())
-    return OursRun(out, times, dict(tracker.stats), len(batches), cpu)
+        kept.extend(_plain(s) for s in snaps)
+
+
+def _plain(s: TrackState) -> tuple:
+    """A snapshot as nested tuples of numbers and strings, for the harness to keep.
+
+    A streaming deployment writes each snapshot out (``droneshield track`` -> tracks.jsonl)
+    and keeps none; this harness keeps every one for the evaluation. Held as dataclass
+    instances (about 100,000 in saturation-300) they are objects Python's cyclic garbage
+    collector scans at each full collection, inside whichever ``process`` call triggers
+    it: one pause of 170-230 ms at t = 37.8 s there, gone with ``gc.disable()``. Tuples
+    of numbers and strings are left out of those scans. Turned back into TrackState
+    (the same values) after the timed loop.
+    """
+    return (s.t, s.track, s.status, tuple(s.position), tuple(s.velocity), tuple(map(tuple, s.covariance)),
+            tuple(s.detections), tuple(s.sensors), tuple(s.extra.items()))
 
 
 def timing_summary(times_s: Sequence[float]) -> dict[str, float]:

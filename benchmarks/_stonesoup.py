@@ -18,6 +18,7 @@ delete, initiate), written out so that each scan can be timed alone.
 from __future__ import annotations
 
 import datetime as _dt
+import gc
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -97,52 +98,53 @@ def run_stonesoup(
     )
 
     tracks = set()
-    out: list[TrackState] = []
     times: list[float] = []
     cpu: list[float] = []
     ids = {}
-    for batch in batches:
-        dets = set()
-        for d in batch:
-            if d.sensor not in models or d.az_deg is None or d.el_deg is None or d.range_m is None:
+    # As for our tracker (benchmarks/_common.run_ours): the harness's heap is kept out of
+    # the garbage collector's full scans during the timed loop, and the snapshots kept as
+    # plain tuples; Stone Soup's own objects (its tracks and their histories) stay in view.
+    gc.collect()
+    gc.freeze()
+    kept: list[tuple] = []
+    try:
+        for batch in batches:
+            dets = set()
+            for d in batch:
+                if d.sensor not in models or d.az_deg is None or d.el_deg is None or d.range_m is None:
+                    continue
+                z = StateVector([Elevation(np.radians(d.el_deg)), Bearing(np.pi / 2 - np.radians(d.az_deg)), d.range_m])
+                dets.add(SSDetection(z, timestamp=EPOCH + _dt.timedelta(seconds=d.t), measurement_model=models[d.sensor]))
+            if not dets:
                 continue
-            z = StateVector([Elevation(np.radians(d.el_deg)), Bearing(np.pi / 2 - np.radians(d.az_deg)), d.range_m])
-            dets.add(SSDetection(z, timestamp=EPOCH + _dt.timedelta(seconds=d.t), measurement_model=models[d.sensor]))
-        if not dets:
-            continue
-        t_scan = max(d.timestamp for d in dets)
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        associations = associator.associate(tracks, dets, t_scan)
-        used = set()
-        updated = []
-        for track, hyp in associations.items():
-            if hyp:
-                track.append(updater.update(hyp))
-                used.add(hyp.measurement)
-                updated.append(track)
-            else:
-                track.append(hyp.prediction)
-        tracks -= deleter.delete_tracks(tracks)
-        new = initiator.initiate(dets - used, t_scan)
-        tracks |= new
-        times.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
-        for track in list(updated) + list(new):
-            st = track.state
-            x = np.asarray(st.state_vector, float).ravel()[_SS_TO_ENU]
-            P = np.asarray(st.covar, float)[np.ix_(_SS_TO_ENU, _SS_TO_ENU)]
-            tid = ids.setdefault(track.id, len(ids))
-            out.append(
-                TrackState(
-                    t=(st.timestamp - EPOCH).total_seconds(),
-                    track=tid,
-                    status="confirmed",
-                    position=tuple(x[:3]),
-                    velocity=tuple(x[3:]),
-                    covariance=tuple(map(tuple, P)),
-                )
-            )
+            t_scan = max(d.timestamp for d in dets)
+            c0 = time.thread_time()
+            t0 = time.perf_counter()
+            associations = associator.associate(tracks, dets, t_scan)
+            used = set()
+            updated = []
+            for track, hyp in associations.items():
+                if hyp:
+                    track.append(updater.update(hyp))
+                    used.add(hyp.measurement)
+                    updated.append(track)
+                else:
+                    track.append(hyp.prediction)
+            tracks -= deleter.delete_tracks(tracks)
+            new = initiator.initiate(dets - used, t_scan)
+            tracks |= new
+            times.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
+            for track in list(updated) + list(new):
+                st = track.state
+                x = np.asarray(st.state_vector, float).ravel()[_SS_TO_ENU]
+                P = np.asarray(st.covar, float)[np.ix_(_SS_TO_ENU, _SS_TO_ENU)]
+                tid = ids.setdefault(track.id, len(ids))
+                kept.append(((st.timestamp - EPOCH).total_seconds(), tid, "confirmed", tuple(x[:3].tolist()),
+                             tuple(x[3:].tolist()), tuple(map(tuple, P.tolist()))))
+    finally:
+        gc.unfreeze()
+    out = [TrackState(*k) for k in kept]
     return StoneSoupRun(out, times, cpu)
 
 
