@@ -378,3 +378,21 @@ def test_batched_triangulation_gives_each_tuple_what_it_gives_alone():
     assert not ok[4] and np.all(np.isnan(x[4])) and np.all(np.isnan(P[4]))
     with pytest.raises(np.linalg.LinAlgError):
         triangulate(site, tuples[4], 0.0, x0=x0s[4])
+
+
+def test_single_points_of_a_radar_scan_are_each_reports_single_point():
+    from droneshield.tracking.initiation import single_points
+
+    s = radar("r", (10.0, -5.0, 3.0))
+    rng = np.random.default_rng(2)
+    dets = [Detection(t=0.0, sensor="r", id=f"d{k}", az_deg=float(rng.uniform(0, 360)),
+                      el_deg=None if k == 3 else float(rng.uniform(-5, 60)), range_m=float(rng.uniform(50, 3000)),
+                      sigma_range_m=None if k % 2 else 7.0, sigma_az_deg=0.8 if k == 1 else None)
+            for k in range(6)]
+    X, P = single_points(s, dets, 20.0, velocity_sigma_vertical_mps=5.0)
+    for k, d in enumerate(dets):
+        x1, P1 = single_point(s, d, 20.0, velocity_sigma_vertical_mps=5.0)
+        np.testing.assert_allclose(X[k], x1, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(P[k], P1, rtol=1e-10, atol=1e-9)
+    with pytest.raises((ValueError, TypeError)):  # a report without its range, as single_point
+        single_points(s, dets[:2] + [Detection(t=0.0, sensor="r", id="bad", az_deg=10.0, el_deg=2.0)], 20.0)

@@ -68,6 +68,7 @@ __all__ = [
     "single_point",
     "triangulate",
     "triangulate_batch",
+    "single_points",
 ]
 
 PASSIVE_TYPES = ("rf", "acoustic", "camera")
@@ -171,6 +172,39 @@ def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, orig
         P[:3, :3] = np.eye(3) * float(sp) ** 2
     else:
         raise ValueError(f"single-point initiation needs a radar or adsb sensor, got {sensor.type!r}")
+    return x, P
+
+
+def single_points(sensor: Sensor, detections: Sequence[Detection], velocity_sigma_mps: float, origin=None,
+                  velocity_sigma_vertical_mps: float | None = None):
+    """:func:`single_point` of many detections of one sensor: ``x`` (n, 6), ``P`` (n, 6, 6).
+
+    Radar reports are mapped in one vectorised pass (the same equations); other sensors,
+    or a radar report missing its azimuth or range, go through :func:`single_point`,
+    which raises for the first bad one.
+    """
+    dets = list(detections)
+    n = len(dets)
+    if sensor.type != "radar" or any(d.az_deg is None or d.range_m is None for d in dets):
+        pairs = [single_point(sensor, d, velocity_sigma_mps, origin, velocity_sigma_vertical_mps) for d in dets]
+        return np.array([q[0] for q in pairs]).reshape(n, 6), np.array([q[1] for q in pairs]).reshape(n, 6, 6)
+    a = np.radians(np.array([float(d.az_deg) for d in dets]))
+    e = np.radians(np.array([float(d.el_deg or 0.0) for d in dets]))
+    r = np.array([float(d.range_m) for d in dets])
+    sr = np.array([float(d.sigma_range_m if d.sigma_range_m is not None else (sensor.sigma_range_m or 5.0)) for d in dets])
+    s_a = np.radians([float(d.sigma_az_deg if d.sigma_az_deg is not None else (sensor.sigma_az_deg or 1.0)) for d in dets])
+    s_e = np.radians([float(d.sigma_el_deg if d.sigma_el_deg is not None else (sensor.sigma_el_deg or 1.0)) for d in dets])
+    sa, ca, se, ce = np.sin(a), np.cos(a), np.sin(e), np.cos(e)
+    u = np.stack([sa * ce, ca * ce, se], -1)
+    J = np.stack([u, r[:, None] * np.stack([ca * ce, -sa * ce, np.zeros(n)], -1),
+                  r[:, None] * np.stack([-sa * se, -ca * se, ce], -1)], -1)  # columns d p / d(r, a, e)
+    D = np.stack([sr**2, s_a**2, s_e**2], -1)
+    x = np.zeros((n, 6))
+    P = np.zeros((n, 6, 6))
+    x[:, :3] = sensor.position_array + r[:, None] * u
+    P[:, :3, :3] = (J * D[:, None, :]) @ np.swapaxes(J, -1, -2)
+    sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else velocity_sigma_vertical_mps
+    P[:, 3:, 3:] = np.diag([velocity_sigma_mps**2, velocity_sigma_mps**2, float(sv) ** 2])
     return x, P
 
 
@@ -442,14 +476,22 @@ class AutoInitiator:
         out: list[NewTrack] = []
         p = self.p
         passive = []
-        for det in detections:
+        by_sensor: dict[str, list[int]] = {}
+        for k, det in enumerate(detections):
             s = self._sensors[self._index[det.sensor]]
             if s.type in ("radar", "adsb"):
-                x, P = single_point(s, det, p["velocity_sigma_mps"], self.site.origin, p["velocity_sigma_vertical_mps"])
-                out.append(NewTrack(float(det.t), x, P, (det,)))
-                self.stats["single_point"] += 1
+                by_sensor.setdefault(det.sensor, []).append(k)
             elif s.type in PASSIVE_TYPES:
                 passive.append(det)
+        started: dict[int, NewTrack] = {}
+        for sid, ks in by_sensor.items():
+            dets = [detections[k] for k in ks]
+            xs, Ps = single_points(self._sensors[self._index[sid]], dets, p["velocity_sigma_mps"], self.site.origin,
+                                   p["velocity_sigma_vertical_mps"])
+            for k, det, x, P in zip(ks, dets, xs, Ps):
+                started[k] = NewTrack(float(det.t), x, P, (det,))
+        out.extend(started[k] for k in sorted(started))  # in the order given
+        self.stats["single_point"] += len(started)
         if not np.any(np.isfinite(self._last_seen)):
             self._last_seen[:] = t_s  # every sensor presumed alive at stream start
         n_free = len(passive)

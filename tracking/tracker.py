@@ -51,7 +51,7 @@ from droneshield.core.types import Detection, Site, TrackState
 from .association import Assignment, AssociationProblem, association_marginals_bp, chi2_gate, coarse_gate_pairs
 from .config import TrackerConfig, load_tracker_config, resolve
 from .filters import nis_logdet
-from .initiation import NewTrack, single_point
+from .initiation import NewTrack, single_point, single_points
 from .measurements import range_beyond_sensor
 from .scoring import (
     CONFIRMED,
@@ -1051,15 +1051,16 @@ class Tracker:
         if not core.any():
             return
         # Report positions in ENU and their covariances (the single-point map).
-        zs, Rs = [], []
-        for d in dets:
-            try:
-                x, P = single_point(sensor, d, sv, self.site.origin)
-            except (ValueError, TypeError):
-                x, P = np.full(6, np.nan), np.eye(6)
-            zs.append(x[:3])
-            Rs.append(P[:3, :3])
-        Z, RZ = np.array(zs), np.array(Rs)
+        try:
+            Xz, Pz = single_points(sensor, dets, sv, self.site.origin)
+        except (ValueError, TypeError):  # some report does not map: one by one, NaN for those
+            Xz, Pz = np.full((len(dets), 6), np.nan), np.tile(np.eye(6), (len(dets), 1, 1))
+            for k, d in enumerate(dets):
+                try:
+                    Xz[k], Pz[k] = single_point(sensor, d, sv, self.site.origin)
+                except (ValueError, TypeError):
+                    pass
+        Z, RZ = Xz[:, :3], Pz[:, :3, :3]
         okz = np.all(np.isfinite(Z), axis=1)
         if not okz.any():
             return
