@@ -305,7 +305,7 @@ def triangulate_batch(
     tuples = [list(t) for t in tuples]
     n = len(tuples)
     x = np.zeros((n, 6)) if x0 is None else np.array(x0, float).reshape(n, 6)
-    if height_prior is None or (len(height_prior) == 2 and not isinstance(height_prior[0], (tuple, list, type(None)))):
+    if height_prior is None or (len(height_prior) == 2 and all(h is not None and np.ndim(h) == 0 for h in height_prior)):
         height_prior = [height_prior] * n
     if len(height_prior) != n:
         raise ValueError(f"triangulate_batch: {len(height_prior)} height priors for {n} tuples")
