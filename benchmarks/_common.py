@@ -150,7 +150,7 @@ def _plain(s: TrackState) -> tuple:
     and keeps none; this harness keeps every one for the evaluation. Held as dataclass
     instances (about 100,000 in saturation-300) they are objects Python's cyclic garbage
     collector scans at each full collection, inside whichever ``process`` call triggers
-    it: one pause of 170-230 ms at t = 37.8 s there, gone with ``gc.disable()``. Tuples
+    it: one pause of 230-330 ms at t = 37.8 s there, gone with ``gc.disable()``. Tuples
     of numbers and strings are left out of those scans. Turned back into TrackState
     (the same values) after the timed loop.
     """

@@ -339,12 +339,19 @@ def triangulate_batch(
         np.add.at(dof, owner, z.shape[1])
         groups.append((model, z, Ri, owner, dt))
 
-    def linearise(x):
-        """Information, gradient and measurement cost of every tuple at states x."""
+    def linearise(x, sel):
+        """Information, gradient and measurement cost at states x of the tuples ``sel`` (n,) bool
+        (the others' rows are left at their priors)."""
         info = prior_info.copy()
         grad = np.einsum("nij,nj->ni", prior_info, prior_mean - x)
         cost = np.zeros(n)
         for model, z, Ri, owner, dt in groups:
+            rows = np.flatnonzero(sel[owner])
+            if not len(rows):
+                continue
+            if len(rows) < len(owner):
+                model, z, owner, dt = model.take(rows), z[rows], owner[rows], dt[rows]
+                Ri = Ri[rows] if len(Ri) > 1 else Ri
             xk = x[owner]  # F(dt) x: constant velocity to each report's time
             xk[:, :3] += dt[:, None] * xk[:, 3:]
             r = model.residual(z, model.h(xk))
@@ -363,7 +370,7 @@ def triangulate_batch(
         idx = np.flatnonzero(active)
         if not len(idx):
             break
-        info, grad, _ = linearise(x)
+        info, grad, _ = linearise(x, active)  # only the tuples still iterating
         step, regular = _solve_rows(info[idx], grad[idx])
         ok[idx[~regular]] = False
         x[idx] = x[idx] + step
@@ -372,7 +379,7 @@ def triangulate_batch(
     # prior's 1 pseudo-measurements count in the degrees of freedom as they do in the
     # cost (with only azimuths the height is fixed by its prior alone, so three
     # azimuths leave one degree of freedom, not zero).
-    info, _, cost = linearise(x)
+    info, _, cost = linearise(x, np.ones(n, bool))
     dx = x - prior_mean
     cost = cost + np.einsum("ni,nij,nj->n", dx, prior_info, dx)
     P = np.full((n, 6, 6), np.nan)

@@ -1451,7 +1451,6 @@ class Tracker:
             getattr(self._est.filter, "additive_noise", False)
             and getattr(meas_all, "prediction_row_invariant", lambda: False)()
         )
-        y0 = S0 = None
         if cfg.spatial_gate or shared:
             y0, S0, logc0 = self._est.mode_innovations(pred, meas0, zhat)
             R0m = np.asarray(meas0.R(), float).reshape(-1, dim, dim)[0]
