@@ -81,6 +81,32 @@ def test_jpda_marginals_equal_the_enumerated_joint_events():
         assert abs(got[p] - b) < 1e-12
 
 
+def test_jpda_star_keeps_only_the_likeliest_of_events_that_are_permutations_of_each_other():
+    # Two tracks, two reports, every pair gated. The two full events {0->0, 1->1} and
+    # {0->1, 1->0} give the same reports to the same tracks: JPDA* keeps the likelier.
+    L = np.array([[2.0, 1.0], [1.2, 1.5]])
+    w = np.exp(L)
+    singles = {((0, 0),): w[0, 0], ((0, 1),): w[0, 1], ((1, 0),): w[1, 0], ((1, 1),): w[1, 1]}
+    straight, crossed = w[0, 0] * w[1, 1], w[0, 1] * w[1, 0]
+    assert straight > crossed
+    events = {(): 1.0, **singles, ((0, 0), (1, 1)): straight}
+    total = sum(events.values())
+    beta = {p: sum(v for e, v in events.items() if p in e) / total for p in [(0, 0), (0, 1), (1, 0), (1, 1)]}
+    star = JPDA(star=True, min_weight=0.0).associate(_problem(L))
+    got = {(i, d): wt for i, d, wt in zip(star.track.tolist(), star.det.tolist(), star.weight.tolist())}
+    for p, b in beta.items():
+        assert abs(got[p] - b) < 1e-12
+    # against plain JPDA the pairs of the likelier permutation gain, the others lose
+    plain = JPDA(min_weight=0.0).associate(_problem(L))
+    ref = {(i, d): wt for i, d, wt in zip(plain.track.tolist(), plain.det.tolist(), plain.weight.tolist())}
+    assert got[(0, 0)] > ref[(0, 0)] and got[(1, 1)] > ref[(1, 1)]
+    assert got[(0, 1)] < ref[(0, 1)] and got[(1, 0)] < ref[(1, 0)]
+    # a cluster with no two events permuting the same reports is unchanged
+    L1 = np.array([[2.0, 1.0], [1.5, np.nan]])
+    a, b = JPDA(star=True).associate(_problem(L1)), JPDA().associate(_problem(L1))
+    np.testing.assert_allclose(a.weight, b.weight, rtol=0, atol=1e-15)
+
+
 def test_coarse_gate_keeps_every_pair_inside_the_chi_square_gate_across_the_azimuth_seam():
     rng = np.random.default_rng(7)
     n, m, sigma = 60, 400, np.radians(1.0)

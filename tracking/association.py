@@ -280,11 +280,22 @@ class JPDA:
     "cheap JPDA" approximation
     :math:`\\beta_{ij} = w_{ij} / (W_i + V_j - w_{ij} + B)` with ``B = 1``.
     Pairs with :math:`\\beta` below ``min_weight`` are dropped.
+
+    ``star=True`` is Blom & Bloem's JPDA* (IEEE TAC 45(2), 2000): of the joint
+    events that give the same set of detections to the same set of tracks (each
+    other's permutations), only the likeliest is kept before the marginals are
+    taken. Plain JPDA sums all of them, so two tracks of targets closer than their
+    gates each take a share of the other's detection and are pulled towards each
+    other (track coalescence); JPDA* keeps the uncertainty of whether a detection
+    is a target's or clutter, and of which tracks were detected, but not of which
+    of two resolved targets is which. (Clusters beyond ``max_events`` use the cheap
+    approximation either way.)
     """
 
-    def __init__(self, max_events: int = 20000, min_weight: float = 1e-3):
+    def __init__(self, max_events: int = 20000, min_weight: float = 1e-3, star: bool = False):
         self.max_events = int(max_events)
         self.min_weight = float(min_weight)
+        self.star = bool(star)
 
     def associate(self, problem: AssociationProblem) -> Assignment:
         k = len(problem.pair_track)
@@ -321,22 +332,33 @@ class JPDA:
         acc = np.zeros(len(pt))
         total = [0.0]
         chosen: list[int] = []
+        best: dict[tuple[int, int], tuple[float, tuple[int, ...]]] = {}
 
-        def dfs(a: int, used: int, weight: float):
+        def dfs(a: int, used: int, tracks: int, weight: float):
             if a == len(per_track):
+                if self.star:
+                    # JPDA*: one event per (detected tracks, used detections)
+                    key = (tracks, used)
+                    if key not in best or weight > best[key][0]:
+                        best[key] = (weight, tuple(chosen))
+                    return
                 total[0] += weight
                 for p in chosen:
                     acc[p] += weight
                 return
-            dfs(a + 1, used, weight * miss[a])
+            dfs(a + 1, used, tracks, weight * miss[a])
             for p in per_track[a]:
                 bit = 1 << int(dinv[p])
                 if not used & bit:
                     chosen.append(p)
-                    dfs(a + 1, used | bit, weight * ws[p])
+                    dfs(a + 1, used | bit, tracks | (1 << a), weight * ws[p])
                     chosen.pop()
 
-        dfs(0, 0, 1.0)
+        dfs(0, 0, 0, 1.0)
+        for weight, event in best.values():
+            total[0] += weight
+            for p in event:
+                acc[p] += weight
         return acc / total[0]
 
 
