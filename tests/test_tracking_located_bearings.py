@@ -108,3 +108,57 @@ def test_located_bearing_config_is_validated():
     with pytest.raises(ValueError):
         Tracker(site, located_bearings="no-such-associator")
     assert Tracker(site, soft_association=[]).config.soft_association == ()
+
+
+def _young_pair_and_bearing(spacing_m=30.0, **config):
+    # Two drones `spacing_m` apart (north-south), 600 m north of the radar, flying east at
+    # 10 m/s; the radar reports both once (t = 0), then an RF direction finder 500 m east of
+    # the radar reports the first one's bearing at t = 0.5 s, the radar both again at t = 1 s,
+    # and the direction finder the first one again at t = 1.5 s.
+    site = Site(sensors=(radar(pd=0.9), rf("rf1", (500.0, 0.0, 2.0), sigma=2.0, pd=0.9)))
+    p0 = [np.array([0.0, 600.0, 100.0]), np.array([0.0, 600.0 + spacing_m, 100.0])]
+    v = np.array([10.0, 0.0, 0.0])
+    rng = np.random.default_rng(3)
+
+    def report(sensor, t, ident, which=(0,)):
+        return [Detection(t=t, sensor=sensor.id, id=f"{ident}{k}", **observe(sensor, p0[k] + v * t, v, t, rng, noise=False))
+                for k in which]
+
+    tracker = Tracker(site, motion="cv", **config)
+    tracker.process(report(site.sensors[0], 0.0, "r0", (0, 1)))
+    return site, tracker, report
+
+
+def _first(tracker, t):
+    # the track nearest the first drone's path, predicted to t (s)
+    return min(tracker.tracks("all", t_s=t), key=lambda s: abs(s.position[1] - 600.0))
+
+
+def test_a_located_track_in_a_formation_with_the_prior_velocity_waits_for_the_radar():
+    site, tracker, report = _young_pair_and_bearing()
+    young = _first(tracker, 0.5)
+    tracker.process(report(site.sensors[1], 0.5, "b0"))
+    after = _first(tracker, 0.5)
+    # not moved by the bearing, and the bearing was claimed: it started no track
+    np.testing.assert_allclose(after.position, young.position, atol=1e-9)
+    np.testing.assert_allclose(after.covariance, young.covariance, atol=1e-9)
+    assert tracker.n_tracks == 2 and tracker.stats["tracks_started"] == 2
+    # the radar's second reports give the velocities; the next bearing then updates the track
+    tracker.process(report(site.sensors[0], 1.0, "r1", (0, 1)))
+    located = _first(tracker, 1.5)
+    tracker.process(report(site.sensors[1], 1.5, "b1"))
+    assert _first(tracker, 1.5).covariance[0][0] < located.covariance[0][0]
+
+
+def test_a_lone_young_track_and_one_without_the_wait_take_the_first_bearing():
+    # 2 km between the drones: no neighbour within the cohort links' reach
+    for spacing, config in ((2000.0, {}), (30.0, {"bearings_wait_for_velocity": False})):
+        site, tracker, report = _young_pair_and_bearing(spacing, **config)
+        young = _first(tracker, 0.5)
+        tracker.process(report(site.sensors[1], 0.5, "b0"))
+        assert _first(tracker, 0.5).covariance[0][0] < young.covariance[0][0], spacing
+
+
+def test_bearing_wait_config_is_validated():
+    with pytest.raises(ValueError, match="bearings_wait_for_velocity"):
+        Tracker(Site(sensors=(radar(),)), bearings_wait_for_velocity="yes")

@@ -289,7 +289,12 @@ class TrackerConfig:
     origin probability under 0.05 dropped) updates each such track with every
     gated bearing weighted by its marginal origin probability, since inside a
     formation a bearing's origin is decided by the noise (see
-    ``Tracker._associate``); ``timing_window`` number of
+    ``Tracker._associate``); ``bearings_wait_for_velocity`` a located track
+    whose velocity is still the population prior (one radar / ADS-B report) and that
+    has another track within ``init.cohort_radius_m`` is not updated by those bearings
+    until a second range-measuring report gives it a velocity (the bearings it gates
+    are still claimed: they start no track; the scan is no opportunity for it); see
+    ``Tracker._associate``; ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
@@ -325,6 +330,7 @@ class TrackerConfig:
     # (min_weight: a pair whose origin probability is under 5 % moves the mixture by less
     # than 5 % of its innovation; not worth the filter update every kept pair costs)
     located_bearings: Any = field(default_factory=lambda: {"name": "jpda", "min_weight": 0.05})
+    bearings_wait_for_velocity: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     merge_probability: float = 0.0
@@ -369,6 +375,8 @@ class TrackerConfig:
             problems.append(f"soft_association must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
         else:
             object.__setattr__(self, "soft_association", tuple(sa or ()))
+        if not isinstance(self.bearings_wait_for_velocity, bool):
+            problems.append(f"bearings_wait_for_velocity must be true or false, got {self.bearings_wait_for_velocity!r}")
         if self.report_coasting not in (True, False, "range"):
             problems.append(f"report_coasting must be true, false or \"range\", got {self.report_coasting!r}")
         if self.init["gated_birth"] not in ("never", "resolved"):

@@ -714,8 +714,13 @@ class Tracker:
                 p_vis = np.sum(np.exp(lw) * cam_vis, axis=1)
                 log_pd_assoc = log_pd + np.log(np.clip(p_vis, 1e-300, 1.0))
             problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd_assoc, log_clutter, x6)
-            assignment: Assignment = self._associate(sensor, problem)
+            assignment, waiting = self._associate(sensor, problem)
             used_det |= assignment.associated_detections(M)
+            if waiting is not None:
+                # located tracks waiting for a velocity (see _associate): the bearings they
+                # gate start no track, and the scan is no opportunity for them (no miss)
+                used_det |= waiting[0]
+            waiting_rows = waiting[1] if waiting is not None else np.zeros(N, bool)
             if hold is not None:
                 used_det |= hold[1]  # the held members' possible reports start no track
             # A detection inside a confirmed track's gate that the track did not take is
@@ -795,7 +800,7 @@ class Tracker:
                 lr = np.zeros(N)
                 np.add.at(lr, pt[free], np.exp(np.clip(ll[free] - log_clutter[pdet[free]], -700.0, 700.0)))
                 self._update_span_posterior(self._cam_slot[si], cam_vis, covered, lr, np.exp(log_pd))
-            opp = (((covered & ~shadowed) & seen) | hit) & ~held_rows
+            opp = (((covered & ~shadowed) & seen) | hit) & ~held_rows & ~waiting_rows
             if sensor.type == "radar":
                 # Every physical object reflects: a radar scan that covered a track is
                 # remembered whether or not the radar has detected it (see _localised).
@@ -905,7 +910,7 @@ class Tracker:
         lw = c["span_lw"][upd, slot] + np.log(np.maximum(1.0 - pv + pv * lr[upd][:, None], 1e-300))
         c["span_lw"][np.flatnonzero(upd), slot] = lw - logsumexp(lw, axis=1, keepdims=True)
 
-    def _associate(self, sensor, problem: AssociationProblem) -> Assignment:
+    def _associate(self, sensor, problem: AssociationProblem) -> tuple[Assignment, tuple | None]:
         r"""The scan's assignment: the configured associator, except for the reports of a
         direction finder (``config.soft_association``, default RF) on tracks that a
         range-measuring sensor (radar, ADS-B) has detected.
@@ -925,23 +930,84 @@ class Tracker:
         there the bearings are what locates them. Located pairs are associated first;
         a report whose marginal weight on located tracks is at least one half is then no
         longer offered to the other tracks.
+
+        A located track whose velocity is still the population prior (one range-measuring
+        report) and which has another track within the cohort links' reach
+        (``init.cohort_radius_m``: a formation, where a bearing's origin is ambiguous;
+        ``config.bearings_wait_for_velocity``) takes part in the located association, so that the reports it may have made are claimed (they start no
+        track, and are not offered to passive-only tracks), but is not updated by them:
+        its position is fixed by the radar far better than by a bearing (5 m against
+        15-35 m), so what a bearing 0.5 s later would mostly tell it is its velocity, and
+        which member of a formation a bearing comes from is least certain while the
+        velocity is unknown (the gate holds the neighbours' bearings, and those of
+        members no track has yet are explained by the tracks there rather than by
+        clutter). One wrong bearing then sets the velocity on which the track slides along
+        the formation at the next radar scan; the radar's second report, associated by
+        the cohort registration (:meth:`_cohort_velocity`) or under the prior, gives the
+        velocity instead. Nor do they count as the track's hits, and the scan is no
+        opportunity for it (no miss): a bearing is explained by anything on its ray, and
+        the confirmation rule already asks for the radar's second report
+        (``_localised``). Returns the assignment and, where some track waits, a pair of
+        boolean masks: the detections claimed that way, and the waiting tracks.
         """
         if (self._located_associator is None or sensor.type not in self.config.soft_association
                 or not self._localising_bits or len(problem.pair_track) == 0):
-            return self.associator.associate(problem)
+            return self.associator.associate(problem), None
         located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
         lp = located[problem.pair_track]
         if not lp.any():
-            return self.associator.associate(problem)
+            return self.associator.associate(problem), None
         a_loc = self._located_associator.associate(_sub_problem(problem, lp))
         taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
+        claimed = None
+        if self.config.bearings_wait_for_velocity and len(a_loc.track):
+            rows, inv = np.unique(a_loc.track, return_inverse=True)
+            wait = self._velocity_unknown(rows)
+            if wait.any():
+                wait[wait] = self._has_neighbour(rows[wait])
+            wait = wait[inv]
+            if wait.any():
+                claimed = (np.zeros(problem.n_detections, bool), np.zeros(problem.n_tracks, bool))
+                claimed[0][a_loc.det[wait]] = True
+                claimed[1][a_loc.track[wait]] = True
+                a_loc = Assignment(a_loc.track[~wait], a_loc.det[~wait], a_loc.weight[~wait])
         rest = ~lp & ~taken[problem.pair_det]
         if not rest.any():
-            return a_loc
+            return a_loc, claimed
         a_rest = self.associator.associate(_sub_problem(problem, rest))
         return Assignment(np.concatenate([a_loc.track, a_rest.track]).astype(np.int64),
                           np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
-                          np.concatenate([a_loc.weight, a_rest.weight]))
+                          np.concatenate([a_loc.weight, a_rest.weight])), claimed
+
+    def _has_neighbour(self, rows: np.ndarray) -> np.ndarray:
+        """Boolean per row: another live track lies within the cohort links' reach
+        (``init.cohort_radius_m``, default twice ``group_radius_m``) of the track's position
+        at its last update. Frame: ENU m."""
+        from scipy.spatial import cKDTree
+
+        c, ip = self._cols, self.config.init
+        link = 2.0 * float(ip["group_radius_m"]) if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
+        live = np.flatnonzero(c["status"] != DELETED)
+        if len(live) < 2:
+            return np.zeros(len(rows), bool)
+        x_all, _ = self._est.mean_cov({k: c[k][live] for k in self._est.columns()})
+        x_rows, _ = self._est.mean_cov({k: c[k][rows] for k in self._est.columns()})
+        counts = cKDTree(x_all[:, :3]).query_ball_point(x_rows[:, :3], link, return_length=True)
+        return np.asarray(counts) >= 2  # itself and another
+
+    def _velocity_unknown(self, rows: np.ndarray) -> np.ndarray:
+        """Boolean per row: the track's velocity is still the population prior.
+
+        At most one range-measuring report (``n_loc <= 1``) and a horizontal velocity
+        variance above a quarter of the prior's (``init.velocity_sigma_mps``) on both
+        axes: a track born beside a formation with its neighbours' velocity as prior
+        (:meth:`_group_velocity_prior`) has one. The cohort registration takes its
+        candidates by the same test. Frame: ENU, m/s.
+        """
+        c = self._cols
+        sv = float(self.config.init["velocity_sigma_mps"])
+        _, P = self._est.mean_cov({k: c[k][rows] for k in self._est.columns()})
+        return (c["n_loc"][rows] <= 1) & (np.minimum(P[:, 3, 3], P[:, 4, 4]) > 0.25 * sv**2)
 
     def _cohort_velocity(self, t: float, sensor, dets):
         r"""Common velocity of a cohort of tracks whose velocities are still the prior (in place).
