@@ -934,8 +934,9 @@ class Tracker:
         A located track whose velocity is still the population prior (one range-measuring
         report) and which has another track within the cohort links' reach
         (``init.cohort_radius_m``: a formation, where a bearing's origin is ambiguous;
-        ``config.bearings_wait_for_velocity``) takes part in the located association, so that the reports it may have made are claimed (they start no
-        track, and are not offered to passive-only tracks), but is not updated by them:
+        ``config.bearings_wait_for_velocity``) takes part in the located association, so
+        that the reports it may have made are claimed (they start no track, and are not
+        offered to passive-only tracks), but is not updated by them:
         its position is fixed by the radar far better than by a bearing (5 m against
         15-35 m), so what a bearing 0.5 s later would mostly tell it is its velocity, and
         which member of a formation a bearing comes from is least certain while the
@@ -959,7 +960,7 @@ class Tracker:
             return self.associator.associate(problem), None
         a_loc = self._located_associator.associate(_sub_problem(problem, lp))
         taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
-        claimed = None
+        waiting = None
         if self.config.bearings_wait_for_velocity and len(a_loc.track):
             rows, inv = np.unique(a_loc.track, return_inverse=True)
             wait = self._velocity_unknown(rows)
@@ -967,17 +968,17 @@ class Tracker:
                 wait[wait] = self._has_neighbour(rows[wait])
             wait = wait[inv]
             if wait.any():
-                claimed = (np.zeros(problem.n_detections, bool), np.zeros(problem.n_tracks, bool))
-                claimed[0][a_loc.det[wait]] = True
-                claimed[1][a_loc.track[wait]] = True
+                waiting = (np.zeros(problem.n_detections, bool), np.zeros(problem.n_tracks, bool))
+                waiting[0][a_loc.det[wait]] = True
+                waiting[1][a_loc.track[wait]] = True
                 a_loc = Assignment(a_loc.track[~wait], a_loc.det[~wait], a_loc.weight[~wait])
         rest = ~lp & ~taken[problem.pair_det]
         if not rest.any():
-            return a_loc, claimed
+            return a_loc, waiting
         a_rest = self.associator.associate(_sub_problem(problem, rest))
         return Assignment(np.concatenate([a_loc.track, a_rest.track]).astype(np.int64),
                           np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
-                          np.concatenate([a_loc.weight, a_rest.weight])), claimed
+                          np.concatenate([a_loc.weight, a_rest.weight])), waiting
 
     def _has_neighbour(self, rows: np.ndarray) -> np.ndarray:
         """Boolean per row: another live track lies within the cohort links' reach
@@ -1000,9 +1001,9 @@ class Tracker:
 
         At most one range-measuring report (``n_loc <= 1``) and a horizontal velocity
         variance above a quarter of the prior's (``init.velocity_sigma_mps``) on both
-        axes: a track born beside a formation with its neighbours' velocity as prior
-        (:meth:`_group_velocity_prior`) has one. The cohort registration takes its
-        candidates by the same test. Frame: ENU, m/s.
+        axes (a track born beside a formation with its neighbours' velocity as prior,
+        :meth:`_group_velocity_prior`, has a velocity already). The cohort registration
+        takes its candidates by the same test. Frame: ENU, m/s.
         """
         c = self._cols
         sv = float(self.config.init["velocity_sigma_mps"])
