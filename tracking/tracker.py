@@ -1200,10 +1200,19 @@ class Tracker:
             kappa = (lam * (1.0 - pd) / pd)[r_m]
             logdet = np.linalg.slogdet(C)[1]
 
+            # The Mahalanobis form of a pair at velocity v, y = D - dt v (B = dt I), expanded:
+            # q = D'C^-1 D - 2 dt (C^-1 D).v + dt^2 v'C^-1 v, so that each candidate costs two
+            # matrix products over the pairs instead of a 3-vector and a 3x3 form per pair.
+            q0 = np.einsum("rki,rkij,rkj->rk", D, Ci, D)
+            CiD = (Ci @ D[..., None])[..., 0]
+            iu, ju = np.triu_indices(3)
+            Ci6 = Ci[..., iu, ju] * np.where(iu == ju, 1.0, 2.0)
+
             def loglik(vs):
                 # log p(reports | common velocity) + log prior, for each candidate velocity (n_v, 3).
-                y = D[None] - np.einsum("rij,vj->vri", B, vs)[:, :, None, :]
-                q = np.einsum("vrki,rkij,vrkj->vrk", y, Ci, y)
+                vv6 = vs[:, iu] * vs[:, ju]
+                q = (q0[None] - 2.0 * dt_r[None, :, None] * np.tensordot(vs, CiD, axes=([1], [2]))
+                     + (dt_r**2)[None, :, None] * np.tensordot(vv6, Ci6, axes=([1], [2])))
                 lik = np.exp(-0.5 * (q + logdet[None]) - 1.5 * np.log(2.0 * np.pi)) * live[None]
                 return (np.log(lik.sum(axis=2) + kappa[None]).sum(axis=1)
                         - 0.5 * np.einsum("vi,ij,vj->v", vs, P0i, vs)), lik
