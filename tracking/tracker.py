@@ -962,10 +962,18 @@ class Tracker:
         taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
         waiting = None
         if self.config.bearings_wait_for_velocity and len(a_loc.track):
+            from scipy.spatial import cKDTree
+
             rows, inv = np.unique(a_loc.track, return_inverse=True)
-            wait = self._velocity_unknown(rows)
+            c = self._cols
+            x_all, P_all = self._est.mean_cov({k: c[k] for k in self._est.columns()})
+            wait = self._velocity_is_prior(c["n_loc"][rows], P_all[rows])
             if wait.any():
-                wait[wait] = self._has_neighbour(rows[wait])
+                # another live track within the cohort links' reach (positions at their last update)
+                live = c["status"] != DELETED
+                counts = cKDTree(x_all[live, :3]).query_ball_point(x_all[rows[wait], :3], self._cohort_link_m(),
+                                                                    return_length=True)
+                wait[wait] = np.asarray(counts) >= 2  # itself and another
             wait = wait[inv]
             if wait.any():
                 waiting = (np.zeros(problem.n_detections, bool), np.zeros(problem.n_tracks, bool))
@@ -980,35 +988,23 @@ class Tracker:
                           np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
                           np.concatenate([a_loc.weight, a_rest.weight])), waiting
 
-    def _has_neighbour(self, rows: np.ndarray) -> np.ndarray:
-        """Boolean per row: another live track lies within the cohort links' reach
-        (``init.cohort_radius_m``, default twice ``group_radius_m``) of the track's position
-        at its last update. Frame: ENU m."""
-        from scipy.spatial import cKDTree
+    def _cohort_link_m(self) -> float:
+        """Reach of the cohort links (m): ``init.cohort_radius_m``, default twice ``group_radius_m``."""
+        ip = self.config.init
+        return 2.0 * float(ip["group_radius_m"]) if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
 
-        c, ip = self._cols, self.config.init
-        link = 2.0 * float(ip["group_radius_m"]) if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
-        live = np.flatnonzero(c["status"] != DELETED)
-        if len(live) < 2:
-            return np.zeros(len(rows), bool)
-        x_all, _ = self._est.mean_cov({k: c[k][live] for k in self._est.columns()})
-        x_rows, _ = self._est.mean_cov({k: c[k][rows] for k in self._est.columns()})
-        counts = cKDTree(x_all[:, :3]).query_ball_point(x_rows[:, :3], link, return_length=True)
-        return np.asarray(counts) >= 2  # itself and another
+    def _velocity_is_prior(self, n_loc: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Boolean per track: its velocity is still the population prior.
 
-    def _velocity_unknown(self, rows: np.ndarray) -> np.ndarray:
-        """Boolean per row: the track's velocity is still the population prior.
-
-        At most one range-measuring report (``n_loc <= 1``) and a horizontal velocity
-        variance above a quarter of the prior's (``init.velocity_sigma_mps``) on both
-        axes (a track born beside a formation with its neighbours' velocity as prior,
-        :meth:`_group_velocity_prior`, has a velocity already). The cohort registration
-        takes its candidates by the same test. Frame: ENU, m/s.
+        At most one range-measuring report (``n_loc``) and a horizontal velocity variance
+        (``P``, the tracks' 6-D covariances) above a quarter of the prior's
+        (``init.velocity_sigma_mps``) on both axes (a track born beside a formation with
+        its neighbours' velocity as prior, :meth:`_group_velocity_prior`, has a velocity
+        already). The cohort registration's candidates and the bearings' wait
+        (:meth:`_associate`) use this one test. Frame: ENU, m/s.
         """
-        c = self._cols
         sv = float(self.config.init["velocity_sigma_mps"])
-        _, P = self._est.mean_cov({k: c[k][rows] for k in self._est.columns()})
-        return (c["n_loc"][rows] <= 1) & (np.minimum(P[:, 3, 3], P[:, 4, 4]) > 0.25 * sv**2)
+        return (n_loc <= 1) & (np.minimum(P[:, 3, 3], P[:, 4, 4]) > 0.25 * sv**2)
 
     def _cohort_velocity(self, t: float, sensor, dets):
         r"""Common velocity of a cohort of tracks whose velocities are still the prior (in place).
@@ -1093,8 +1089,7 @@ class Tracker:
         if len(cand0) < need + 1:
             return
         xn, Pn = self._est.mean_cov({k: c[k][cand0] for k in self._est.columns()})
-        # Velocity still the prior's: horizontal sigma above half the prior's on both axes.
-        unknown = np.minimum(Pn[:, 3, 3], Pn[:, 4, 4]) > 0.25 * sv**2
+        unknown = self._velocity_is_prior(c["n_loc"][cand0], Pn)
         cand, xn, Pn = cand0[unknown], xn[unknown], Pn[unknown]
         if len(cand) < need + 1:
             return
@@ -1107,8 +1102,7 @@ class Tracker:
         max_anchors = 16
         # Links up to cohort_radius_m (default twice group_radius_m): a chain of members stays
         # one cohort across a member the first scan missed.
-        link = 2.0 * radius if ip["cohort_radius_m"] is None else float(ip["cohort_radius_m"])
-        pairs = cKDTree(xn[:, :3]).query_pairs(link, output_type="ndarray")
+        pairs = cKDTree(xn[:, :3]).query_pairs(self._cohort_link_m(), output_type="ndarray")
         if len(pairs) == 0:
             return
         n = len(cand)
