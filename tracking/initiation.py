@@ -144,22 +144,16 @@ def single_point(sensor: Sensor, det: Detection, velocity_sigma_mps: float, orig
     Velocity: zero mean, ``velocity_sigma_mps`` per horizontal axis and
     ``velocity_sigma_vertical_mps`` (default the same) on the up axis. Returns (x (6,), P (6, 6)).
     """
+    if sensor.type == "radar":
+        if det.az_deg is None or det.range_m is None:
+            raise TypeError(f"radar detection {det.id!r} needs az_deg and range_m")
+        xs, Ps = single_points(sensor, [det], velocity_sigma_mps, origin, velocity_sigma_vertical_mps)
+        return xs[0], Ps[0]
     P = np.zeros((6, 6))
     sv = velocity_sigma_mps if velocity_sigma_vertical_mps is None else velocity_sigma_vertical_mps
     P[3:, 3:] = np.diag([velocity_sigma_mps**2, velocity_sigma_mps**2, float(sv) ** 2])
     x = np.zeros(6)
-    if sensor.type == "radar":
-        a, e, r = np.radians(float(det.az_deg)), np.radians(float(det.el_deg or 0.0)), float(det.range_m)
-        sa, ca, se, ce = np.sin(a), np.cos(a), np.sin(e), np.cos(e)
-        u = np.array([sa * ce, ca * ce, se])
-        J = np.column_stack([u, r * np.array([ca * ce, -sa * ce, 0.0]), r * np.array([-sa * se, -ca * se, ce])])
-        sr = det.sigma_range_m if det.sigma_range_m is not None else (sensor.sigma_range_m or 5.0)
-        s_a = det.sigma_az_deg if det.sigma_az_deg is not None else (sensor.sigma_az_deg or 1.0)
-        s_e = det.sigma_el_deg if det.sigma_el_deg is not None else (sensor.sigma_el_deg or 1.0)
-        D = np.diag([float(sr) ** 2, np.radians(float(s_a)) ** 2, np.radians(float(s_e)) ** 2])
-        x[:3] = sensor.position_array + r * u
-        P[:3, :3] = J @ D @ J.T
-    elif sensor.type == "adsb":
+    if sensor.type == "adsb":
         if det.position is not None:
             x[:3] = np.asarray(det.position, float)
         else:
@@ -179,9 +173,9 @@ def single_points(sensor: Sensor, detections: Sequence[Detection], velocity_sigm
                   velocity_sigma_vertical_mps: float | None = None):
     """:func:`single_point` of many detections of one sensor: ``x`` (n, 6), ``P`` (n, 6, 6).
 
-    Radar reports are mapped in one vectorised pass (the same equations); other sensors,
-    or a radar report missing its azimuth or range, go through :func:`single_point`,
-    which raises for the first bad one.
+    Radar reports are mapped in one vectorised pass (:func:`single_point` of a radar
+    report is this with one row); other sensors, or a radar report missing its azimuth
+    or range, go through :func:`single_point`, which raises for the first bad one.
     """
     dets = list(detections)
     n = len(dets)
