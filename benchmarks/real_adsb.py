@@ -24,6 +24,19 @@ Sensors (simulated with ``droneshield.sim.sensors``): a radar at the origin
 the objects are simulated as emitting targets (kind ``drone``, standard RF
 link) so every sensor can see them. Prints one JSON object: our tracker's
 GOSPA, RMSE, NEES, MOTA, ID switches and time per scan.
+
+Truth velocity (``--truth-velocity``): by default the derivative of the
+resampled positions, the path the sensors are simulated from
+(``path_velocity``); ``recorded`` takes the recording's ground speed and
+track instead, which on these samples differ from the positions' derivative
+by a median 0.75 m/s (scaled) and up to 22 m/s. Only the velocity half of the
+6-D NEES depends on the choice.
+
+Other samples of the package (``--sample PATH``, e.g. the calibration flights,
+the ambulance helicopters, the ``savan`` and ``switzerland`` collections) are
+read the same way; ``onground`` and ``vertical_rate`` are optional columns.
+A file that cannot be read, or a window with no aircraft inside coverage,
+prints ``{"error": ...}`` and exits 2.
 """
 from __future__ import annotations
 
@@ -39,13 +52,19 @@ SAMPLE = "traffic/data/samples/collections/quickstart.json.gz"
 FT = 0.3048
 KT = 0.514444
 FPM = 0.00508
+GLITCH_VERTICAL_M = 150.0  # of a fix from its aircraft's running median (recording scale, m)
+GLITCH_HORIZONTAL_M = 1000.0
+REQUIRED = ("timestamp", "icao24", "latitude", "longitude", "altitude", "groundspeed", "track")
 
 
 def find_sample(path=None):
     """Bytes of the quickstart sample, or (None, reason)."""
     if path:
-        with open(path, "rb") as f:
-            return f.read(), path
+        try:
+            with open(path, "rb") as f:
+                return f.read(), path
+        except OSError as e:
+            return None, f"cannot read --sample {path}: {e.strerror or e}"
     import importlib.util
 
     spec = importlib.util.find_spec("traffic")
@@ -67,22 +86,112 @@ def load_enu(data: bytes):
     import pandas as pd
     from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
 
-    df = pd.read_json(io.BytesIO(data), compression="gzip")
+    try:
+        df = pd.read_json(io.BytesIO(data), compression="gzip")
+    except ValueError as e:
+        raise ValueError(f"not a traffic sample (gzipped JSON records): {e}") from None
+    missing = [c for c in REQUIRED if c not in df.columns]
+    if missing:
+        raise ValueError(f"missing column(s) {missing}; a traffic sample needs {list(REQUIRED)} "
+                         f"(optional: onground, vertical_rate), got {sorted(map(str, df.columns))}")
     df = df.dropna(subset=["latitude", "longitude", "altitude", "groundspeed", "track"])
-    df = df[~df["onground"].astype(bool)]
+    if "onground" in df.columns:  # not every sample has it (the calibration flights do not)
+        df = df[~df["onground"].eq(True).to_numpy()]
+    if df.empty:
+        raise ValueError("no airborne record with a position, altitude, ground speed and track")
+    df = df.sort_values(["icao24", "timestamp"], kind="stable").reset_index(drop=True)
+    stale = stale_fixes(df)
     origin = GeodeticOrigin(float(df.latitude.median()), float(df.longitude.median()), 0.0)
     enu = geodetic_to_enu(df.latitude.to_numpy(), df.longitude.to_numpy(), df.altitude.to_numpy() * FT, origin)
     trk = np.radians(df.track.to_numpy())
     gs = df.groundspeed.to_numpy() * KT
-    vz = np.nan_to_num(df.vertical_rate.to_numpy(float)) * FPM
+    # climb rate (ft/min); a sample without the column is taken as level flight between fixes
+    vz = (np.nan_to_num(df.vertical_rate.to_numpy(float)) if "vertical_rate" in df.columns else np.zeros(len(df))) * FPM
     t = (df.timestamp - df.timestamp.min()).dt.total_seconds().to_numpy()
     out = pd.DataFrame({"icao24": df.icao24.to_numpy(), "t": t, "e": enu[:, 0], "n": enu[:, 1], "u": enu[:, 2],
                         "ve": gs * np.sin(trk), "vn": gs * np.cos(trk), "vu": vz})
+    out = out[~stale].reset_index(drop=True)
+    glitch = position_glitches(out)
+    out = out[~glitch].reset_index(drop=True)
+    out.attrs["stale_fixes_removed"] = int(stale.sum())
+    out.attrs["glitches_removed"] = int(glitch.sum())
     return out, origin
 
 
-def build_trajectories(df, scale: float, radius_m: float, window_s: float, dt_s: float = 1.0):
-    """Pick the densest window and resample each aircraft onto a common grid (sim ``Trajectories``)."""
+def stale_fixes(df):
+    """Boolean mask of rows whose latitude and longitude repeat the aircraft's previous row
+    (rows sorted by aircraft, time).
+
+    A state-vector recording (OpenSky, the source of these samples) is a snapshot per second
+    of each aircraft's last known values: when no new position message came, the row repeats
+    the last position, and the next new one jumps by the distance flown meanwhile. Resampled
+    as it is, the path would be a staircase (held 2-4 s, then a jump of 40-90 m at the scaled
+    speeds) that no aircraft flies; interpolated between the fresh fixes it is the flown path.
+    """
+    same = df["icao24"].eq(df["icao24"].shift())
+    return (same & df["latitude"].eq(df["latitude"].shift()) & df["longitude"].eq(df["longitude"].shift())).to_numpy()
+
+
+def position_glitches(df, window: int = 5, vertical_m: float = GLITCH_VERTICAL_M,
+                      horizontal_m: float = GLITCH_HORIZONTAL_M):
+    """Boolean mask of single-fix position outliers of each aircraft (rows sorted by aircraft, time).
+
+    ADS-B recordings carry isolated bad fixes: an altitude 3 km off for one sample that the
+    next sample takes back (the ``quickstart`` sample has them), a position from a garbled
+    message. A fix is an outlier when it lies more than ``vertical_m`` above or below, or more
+    than ``horizontal_m`` across, the running median of its aircraft's ``window`` fixes
+    centred on it. Where a coordinate changes monotonically across the window (steady flight,
+    climbs, descents) its running median is the fix's own value, so real motion is cut only
+    at a turn's apex and only if it bends by more than these bounds within five fixes; kept,
+    a glitch would be a target that jumps 3 km and back, seen by the simulated sensors.
+    """
+    g = df.groupby("icao24", sort=False)
+    med = {c: g[c].transform(lambda x: x.rolling(window, center=True, min_periods=3).median()) for c in ("e", "n", "u")}
+    dz = (df["u"] - med["u"]).abs().to_numpy()
+    dh = np.hypot((df["e"] - med["e"]).to_numpy(), (df["n"] - med["n"]).to_numpy())
+    return (np.nan_to_num(dz) > vertical_m) | (np.nan_to_num(dh) > horizontal_m)
+
+
+def path_velocity(P, dt_s: float, fallback=None):
+    """Velocity (n, k, 3) of the positions (n, k, 3) on a grid of step ``dt_s``: the derivative of
+    the path the simulated sensors see (central differences, one-sided at a segment's ends; NaN
+    positions end a segment). Where a sample has no neighbour, ``fallback`` (or NaN).
+
+    A recording's own velocity (ground speed and track from the ADS-B velocity messages) need
+    not be the derivative of its positions (separate messages, separate timestamps): on the
+    ``quickstart`` window the two differ by a median 0.75 m/s (scaled; 90th percentile 3.0, the
+    largest 22 m/s) and on the calibration flights by 3.3 m/s. The sensors are simulated from
+    the positions, so the tracker can only estimate this velocity; scoring its 6-D NEES against
+    the other would score the recording's inconsistency.
+    """
+    V = np.full(P.shape, np.nan) if fallback is None else np.array(fallback, dtype=float, copy=True)
+    ok = np.all(np.isfinite(P), axis=-1)
+    if P.shape[1] < 2:
+        return V
+    fwd = np.zeros(ok.shape, bool)
+    bwd = np.zeros(ok.shape, bool)
+    fwd[:, :-1] = ok[:, :-1] & ok[:, 1:]
+    bwd[:, 1:] = ok[:, 1:] & ok[:, :-1]
+    D = np.zeros(P.shape)
+    D[:, :-1] = np.where(fwd[:, :-1, None], (P[:, 1:] - P[:, :-1]) / dt_s, 0.0)
+    back = np.zeros(P.shape)
+    back[:, 1:] = np.where(bwd[:, 1:, None], (P[:, 1:] - P[:, :-1]) / dt_s, 0.0)
+    both, only_f, only_b = fwd & bwd, fwd & ~bwd, bwd & ~fwd
+    V[both] = 0.5 * (D[both] + back[both])
+    V[only_f] = D[only_f]
+    V[only_b] = back[only_b]
+    return V
+
+
+def build_trajectories(df, scale: float, radius_m: float, window_s: float, dt_s: float = 1.0,
+                       truth_velocity: str = "path"):
+    """Pick the densest window and resample each aircraft onto a common grid (sim ``Trajectories``).
+
+    ``truth_velocity``: ``"path"`` (default) the derivative of the resampled positions
+    (:func:`path_velocity`), ``"recorded"`` the recording's ground speed, track and climb rate.
+    """
+    if truth_velocity not in ("path", "recorded"):
+        raise ValueError(f"truth_velocity must be 'path' or 'recorded', got {truth_velocity!r}")
     from droneshield.sim.kinematics import Trajectories
 
     inside = np.hypot(df.e.to_numpy(), df.n.to_numpy()) * scale <= radius_m
@@ -112,6 +221,8 @@ def build_trajectories(df, scale: float, radius_m: float, window_s: float, dt_s:
         for c, col in enumerate(("ve", "vn", "vu")):
             V[i, ok, c] = np.interp(grid[ok], tt, g[col].to_numpy()[first]) * scale
         A[i] = ok & (np.hypot(P[i, :, 0], P[i, :, 1]) <= radius_m)
+    if truth_velocity == "path":
+        V = path_velocity(P, dt_s, fallback=V)
     keep = A.any(axis=1)
     P[~A] = np.nan
     V[~A] = np.nan
@@ -138,18 +249,33 @@ def main(argv=None) -> int:
     p.add_argument("--radius-m", type=float, default=4000.0, help="coverage radius of the site (m)")
     p.add_argument("--sample", default=None, help="path of quickstart.json.gz")
     p.add_argument("--cutoff-m", type=float, default=50.0)
+    p.add_argument("--truth-velocity", choices=("path", "recorded"), default="path",
+                   help="truth velocity: the derivative of the positions the sensors see (default) or the "
+                        "recording's ground speed and track")
     args = p.parse_args(argv)
     if args.quick:
         args.window_s = 30.0
     data, where = find_sample(args.sample)
     if data is None:
+        if args.sample:  # asked for a file that is not there: an error, not a skip
+            C.emit({"benchmark": "real_adsb", "error": where})
+            return 2
         C.emit({"benchmark": "real_adsb", "skipped": where})
         return 0
     C.single_core()
     from droneshield.evaluation import evaluate_tracks
 
-    df, origin = load_enu(data)
-    traj, ids, t0 = build_trajectories(df, args.scale, args.radius_m, args.window_s)
+    try:
+        df, origin = load_enu(data)
+    except (ValueError, OSError) as e:  # a sample we cannot read (gzip, JSON, columns): say which and why
+        C.emit({"benchmark": "real_adsb", "sample": where, "error": str(e)})
+        return 2
+    traj, ids, t0 = build_trajectories(df, args.scale, args.radius_m, args.window_s,
+                                       truth_velocity=args.truth_velocity)
+    if not ids:
+        C.emit({"benchmark": "real_adsb", "sample": where, "error":
+                f"no aircraft inside the {args.radius_m:g} m coverage at scale {args.scale:g} (a smaller --scale brings more of the airspace in)"})
+        return 2
     site = make_site(args.radius_m)
     dets = C.observe(site, traj, ids, ["drone"] * len(ids), args.seed, args.window_s)
     truth = C.truth_states(traj, ids)
@@ -165,6 +291,9 @@ def main(argv=None) -> int:
         "window_start_s": t0,
         "window_s": args.window_s,
         "scale": args.scale,
+        "truth_velocity": args.truth_velocity,
+        "stale_fixes_removed": df.attrs.get("stale_fixes_removed", 0),
+        "glitches_removed": df.attrs.get("glitches_removed", 0),
         "n_aircraft": len(ids),
         "max_simultaneous": int(traj.alive.sum(axis=0).max()) if ids else 0,
         "scaled_speed_mps_median": float(np.median(speeds)) if speeds.size else None,
