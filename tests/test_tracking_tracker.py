@@ -1177,3 +1177,52 @@ def test_only_rows_that_share_their_geometry_count_as_row_invariant():
     sizes = BBoxSizeModel(cam.camera_model(), np.array([0.45, 0.45, 1.2]), np.array([10.0, 12.0, 30.0]), np.array([2.0, 2.0, 2.0]))
     assert not sizes.prediction_row_invariant()
     assert sizes.take([0, 1]).prediction_row_invariant()
+
+
+def _state_vector_feed(hold):
+    """An aircraft at 50 m/s east, one row per second, as a state-vector feed sends it: a new
+    position fix only every ``hold`` seconds, the rows between repeating the last one."""
+    rng = np.random.default_rng(3)
+    p0, v = np.array([-2000.0, 300.0, 800.0]), np.array([50.0, 0.0, 0.0])
+    rows, fix = [], None
+    for k in range(40):
+        if k % hold == 0:
+            fix = tuple(p0 + v * k + rng.normal(0.0, 3.0, 3))
+        rows.append(Detection(t=float(k), sensor="ads", id=f"r{k}", position=fix, icao24="4ca1f2"))
+    return rows, p0, v
+
+
+def test_stale_adsb_fixes_are_rejected_and_counted_not_taken_as_fixes():
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=3.0, p_detect=1.0, max_range_m=5000.0),))
+    rows, p0, v = _state_vector_feed(hold=3)
+    errors = {}
+    for reject in (True, False):
+        tracker = Tracker(site, reject_stale_fixes=reject)
+        err = []
+        for d in rows:
+            for s in tracker.process([d]):
+                if s.status == "confirmed":
+                    err.append(np.linalg.norm(np.asarray(s.position) - (p0 + v * s.t)))
+        errors[reject] = float(np.sqrt(np.mean(np.square(err))))
+        if reject:
+            assert tracker.stats["stale"] == 26 and tracker.stats["accepted"] == 14  # 40 rows, 14 fixes
+            assert tracker.stats["duplicate"] == 0
+        else:
+            assert tracker.stats["stale"] == 0 and tracker.stats["accepted"] == 40
+    # Taken as fixes, the repeats (the aircraft 'stopped' for 2 s, then 150 m on) wreck the track:
+    # RMSE 4.6 m rejected, 163 m taken (measured; a fresh fix every 4 s: no track confirmed).
+    assert errors[True] < 10.0 < errors[False]
+
+
+def test_stale_check_is_per_aircraft_and_config_is_validated():
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=3.0, p_detect=1.0, max_range_m=5000.0),))
+    tracker = Tracker(site)
+    pos = (100.0, 200.0, 300.0)
+    tracker.process([Detection(t=0.0, sensor="ads", id="a", position=pos, icao24="aaaaaa")])
+    tracker.process([Detection(t=1.0, sensor="ads", id="b", position=pos, icao24="bbbbbb")])
+    tracker.process([Detection(t=2.0, sensor="ads", id="c", position=pos, icao24="aaaaaa")])
+    assert tracker.stats["stale"] == 1 and tracker.stats["accepted"] == 2
+    import pytest
+
+    with pytest.raises(ValueError, match="reject_stale_fixes"):
+        TrackerConfig(reject_stale_fixes="yes")

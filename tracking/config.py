@@ -296,7 +296,10 @@ class TrackerConfig:
     are still claimed: they start no track; the scan is no opportunity for it); see
     ``Tracker._associate``; ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
-    detection keys are remembered for duplicate detection; two tracks whose
+    detection keys are remembered for duplicate detection; ``reject_stale_fixes`` an
+    ADS-B report repeating the position of its aircraft's report accepted within
+    ``duplicate_window_s`` at a later time (a state-vector feed's last known position) is
+    rejected as ``stale``; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
     their summed covariances (candidates within ``merge_radius_m``) are one
     target and the younger is dropped (0 disables); ``report_coasting``: a
@@ -333,6 +336,7 @@ class TrackerConfig:
     bearings_wait_for_velocity: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
+    reject_stale_fixes: bool = True
     merge_probability: float = 0.0
     merge_radius_m: float = 50.0
     report_coasting: Any = "range"
@@ -375,6 +379,8 @@ class TrackerConfig:
             problems.append(f"soft_association must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
         else:
             object.__setattr__(self, "soft_association", tuple(sa or ()))
+        if not isinstance(self.reject_stale_fixes, bool):
+            problems.append(f"reject_stale_fixes must be true or false, got {self.reject_stale_fixes!r}")
         if not isinstance(self.bearings_wait_for_velocity, bool):
             problems.append(f"bearings_wait_for_velocity must be true or false, got {self.bearings_wait_for_velocity!r}")
         if self.report_coasting not in (True, False, "range"):

@@ -74,6 +74,7 @@ REJECT_REASONS = (
     "too_old",
     "future",
     "duplicate",
+    "stale",
     "clutter_flood",
 )
 
@@ -472,9 +473,13 @@ class Tracker:
                 if any(k in self._seen for k in keys):
                     reason = "duplicate"
                 else:
-                    for k in keys:
-                        self._seen[k] = float(d.t)
-                        self._seen_order.append((float(d.t), k))
+                    fix = self._fix_key(d)
+                    if fix is not None and fix in self._seen:
+                        reason = "stale"
+                    else:
+                        for k in keys if fix is None else (*keys, fix):
+                            self._seen[k] = float(d.t)
+                            self._seen_order.append((float(d.t), k))
             if reason is not None:
                 self._reject(reason)
                 continue
@@ -489,6 +494,25 @@ class Tracker:
         from droneshield.core.frames import with_enu_position
 
         return with_enu_position(d, self.site, self._sensors)
+
+    def _fix_key(self, d):
+        """Key of a position report's fix, without its time (None: not checked for staleness).
+
+        A feed of ADS-B state vectors (a row per second of each aircraft's last known
+        values, as OpenSky serves them) repeats the last position until a new position
+        message arrives: the repeat carries no new information and a wrong time, and taken as
+        a fix it pulls the track back to where the aircraft was. Two fixes of a moving
+        aircraft at different times are never identical to the last bit, so a report of an
+        ``adsb`` sensor whose aircraft (``icao24``) and position repeat one accepted within
+        ``duplicate_window_s`` is rejected as ``stale`` (counted; ``reject_stale_fixes``).
+        """
+        if not self.config.reject_stale_fixes:
+            return None
+        s = self._sensors.get(d.sensor)
+        if s is None or s.type != "adsb":
+            return None
+        pos = None if d.position is None else tuple(float(v) for v in d.position)
+        return (d.sensor, "fix", _hashable(d.icao24), d.lat, d.lon, d.alt_m, pos)
 
     def _check(self, d) -> str | None:
         if not isinstance(d, Detection):
