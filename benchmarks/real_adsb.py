@@ -37,6 +37,12 @@ the ambulance helicopters, the ``savan`` and ``switzerland`` collections) are
 read the same way; ``onground`` and ``vertical_rate`` are optional columns.
 A file that cannot be read, or a window with no aircraft inside coverage,
 prints ``{"error": ...}`` and exits 2.
+
+``--adsb-feed`` adds the recording's own rows in the window (every airborne
+row, stale repeats and glitches included, as a live state-vector feed sends
+them) as the reports of an ADS-B receiver, and runs the tracker twice: with
+its default ``reject_stale_fixes`` (``ours``) and with it off
+(``ours_stale_fixes_taken``), against the cleaned truth.
 """
 from __future__ import annotations
 
@@ -81,8 +87,12 @@ def find_sample(path=None):
     return None, "traffic quickstart sample not found (pip download traffic --no-deps -d .whl)"
 
 
-def load_enu(data: bytes):
-    """DataFrame of the sample with ENU columns (m) and ENU velocity (m/s) about the median position."""
+def load_enu(data: bytes, clean: bool = True):
+    """DataFrame of the sample with ENU columns (m) and ENU velocity (m/s) about the median position.
+
+    ``clean``: drop stale repeated fixes and single-fix glitches (``stale_fixes``,
+    ``position_glitches``); False keeps every airborne row, as a live feed would send it
+    (the origin is the same either way)."""
     import pandas as pd
     from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
 
@@ -110,6 +120,15 @@ def load_enu(data: bytes):
     t = (df.timestamp - df.timestamp.min()).dt.total_seconds().to_numpy()
     out = pd.DataFrame({"icao24": df.icao24.to_numpy(), "t": t, "e": enu[:, 0], "n": enu[:, 1], "u": enu[:, 2],
                         "ve": gs * np.sin(trk), "vn": gs * np.cos(trk), "vu": vz})
+    if not clean:
+        # A held fix repeats the same latitude/longitude, often with a fresh altitude, whose
+        # ENU east/north differ from the fix's in the last bits (the ENU axes tilt with
+        # distance from the origin): the feed re-sends the fix's horizontal position.
+        out["stale"] = stale
+        for c in ("e", "n"):
+            out[c] = out[c].where(~stale).groupby(out["icao24"]).ffill()
+        out.attrs["stale_fixes_removed"] = out.attrs["glitches_removed"] = 0
+        return out, origin
     out = out[~stale].reset_index(drop=True)
     glitch = position_glitches(out)
     out = out[~glitch].reset_index(drop=True)
@@ -230,7 +249,20 @@ def build_trajectories(df, scale: float, radius_m: float, window_s: float, dt_s:
     return traj, [str(x) for x, kp in zip(ids, keep) if kp], t0
 
 
-def make_site(radius_m: float):
+def adsb_feed(raw, t0: float, window_s: float, scale: float, radius_m: float, sensor: str = "adsb"):
+    """The recording's own rows in the window as reports of an ADS-B receiver (scaled ENU
+    positions, ``icao24``; stale repeats and glitches included, as a state-vector feed
+    sends them), time-sorted."""
+    from droneshield.core.types import Detection
+
+    w = raw[(raw.t >= t0) & (raw.t < t0 + window_s)]
+    w = w[np.hypot(w.e.to_numpy(), w.n.to_numpy()) * scale <= radius_m].sort_values("t", kind="stable")
+    return [Detection(t=float(r.t - t0), sensor=sensor, id=f"adsb{i}", position=(r.e * scale, r.n * scale, r.u * scale),
+                      icao24=str(r.icao24))
+            for i, r in enumerate(w.itertuples(index=False))]
+
+
+def make_site(radius_m: float, adsb: bool = False):
     from droneshield.core.types import Sensor, Site
 
     radar = Sensor(id="radar", type="radar", position=(0.0, 0.0, 5.0), sigma_az_deg=0.5, sigma_el_deg=0.5,
@@ -239,7 +271,11 @@ def make_site(radius_m: float):
                  sigma_el_deg=2.0, p_detect=0.8, clutter_per_scan=0.5, max_range_m=radius_m + 1500.0,
                  scan_period_s=0.5)
           for i, a in enumerate(np.radians([60.0, 240.0]))]
-    return Site(sensors=(radar, *rf))
+    extra = ()
+    if adsb:  # the recording's own reports (scaled: a 10-30 m real position error is 1-3 m here)
+        extra = (Sensor(id="adsb", type="adsb", position=(0.0, 0.0, 0.0), sigma_pos_m=2.0, p_detect=1.0,
+                        clutter_per_scan=0.0, max_range_m=radius_m, scan_period_s=1.0),)
+    return Site(sensors=(radar, *rf, *extra))
 
 
 def main(argv=None) -> int:
@@ -249,6 +285,9 @@ def main(argv=None) -> int:
     p.add_argument("--radius-m", type=float, default=4000.0, help="coverage radius of the site (m)")
     p.add_argument("--sample", default=None, help="path of quickstart.json.gz")
     p.add_argument("--cutoff-m", type=float, default=50.0)
+    p.add_argument("--adsb-feed", action="store_true",
+                   help="also feed the recording's own rows (stale repeats and glitches included) as an ADS-B "
+                        "receiver's reports, and run the tracker a second time with reject_stale_fixes off")
     p.add_argument("--truth-velocity", choices=("path", "recorded"), default="path",
                    help="truth velocity: the derivative of the positions the sensors see (default) or the "
                         "recording's ground speed and track")
@@ -279,9 +318,21 @@ def main(argv=None) -> int:
     site = make_site(args.radius_m)
     dets = C.observe(site, traj, ids, ["drone"] * len(ids), args.seed, args.window_s)
     truth = C.truth_states(traj, ids)
+    feed_rows = None
+    if args.adsb_feed:
+        raw, _ = load_enu(data, clean=False)
+        feed_rows = adsb_feed(raw, t0, args.window_s, args.scale, args.radius_m)
+        site = make_site(args.radius_m, adsb=True)
+        dets = sorted([*dets, *feed_rows], key=lambda d: d.t)
     batches = C.scan_batches(dets, 1.0)
     ours = C.run_ours(site, batches)
     s = evaluate_tracks(truth, ours.tracks, cutoff_m=args.cutoff_m).summary()
+    stale_taken = None
+    if args.adsb_feed:
+        alt = C.run_ours(site, batches, reject_stale_fixes=False)
+        sa = evaluate_tracks(truth, alt.tracks, cutoff_m=args.cutoff_m).summary()
+        stale_taken = {**C.metric_subset(sa), "id_switches_per_10_track_min": sa["id_switches_per_10_track_min"],
+                       "stale_rejected": alt.stats.get("stale", 0)}
     speeds = np.linalg.norm(traj.velocity[traj.alive], axis=-1)
     C.emit({
         "benchmark": "real_adsb",
@@ -299,8 +350,10 @@ def main(argv=None) -> int:
         "scaled_speed_mps_median": float(np.median(speeds)) if speeds.size else None,
         "n_detections": len(dets),
         "sensors": [x.id for x in site.sensors],
+        "adsb_feed_reports": None if feed_rows is None else len(feed_rows),
         "ours": {**C.metric_subset(s), "id_switches_per_10_track_min": s["id_switches_per_10_track_min"],
                  "time_per_scan": C.timing_summary(ours.scan_times_s), "stats": ours.stats},
+        **({} if stale_taken is None else {"ours_stale_fixes_taken": stale_taken}),
     })
     return 0
 

@@ -1188,7 +1188,9 @@ def _state_vector_feed(hold):
     for k in range(40):
         if k % hold == 0:
             fix = tuple(p0 + v * k + rng.normal(0.0, 3.0, 3))
-        rows.append(Detection(t=float(k), sensor="ads", id=f"r{k}", position=fix, icao24="4ca1f2"))
+        # the held horizontal fix comes with a fresh altitude (altitude messages are separate)
+        up = fix[2] if k % hold == 0 else float(p0[2] + rng.normal(0.0, 3.0))
+        rows.append(Detection(t=float(k), sensor="ads", id=f"r{k}", position=(fix[0], fix[1], up), icao24="4ca1f2"))
     return rows, p0, v
 
 

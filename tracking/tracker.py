@@ -501,18 +501,26 @@ class Tracker:
         A feed of ADS-B state vectors (a row per second of each aircraft's last known
         values, as OpenSky serves them) repeats the last position until a new position
         message arrives: the repeat carries no new information and a wrong time, and taken as
-        a fix it pulls the track back to where the aircraft was. Two fixes of a moving
-        aircraft at different times are never identical to the last bit, so a report of an
-        ``adsb`` sensor whose aircraft (``icao24``) and position repeat one accepted within
-        ``duplicate_window_s`` is rejected as ``stale`` (counted; ``reject_stale_fixes``).
+        a fix it pulls the track back to where the aircraft was. The altitude comes in other
+        messages than the position, so a held horizontal position often arrives with a
+        fresh altitude. Two fixes of a moving aircraft at different times never have the
+        same horizontal position to the last bit, so a report of an ``adsb`` sensor whose
+        aircraft (``icao24``) and horizontal position (``lat``/``lon`` where given, else the
+        ENU east/north) repeat one accepted within ``duplicate_window_s`` is rejected as
+        ``stale`` (counted; ``reject_stale_fixes``). Its altitude, if fresh, is lost with it.
         """
         if not self.config.reject_stale_fixes:
             return None
         s = self._sensors.get(d.sensor)
         if s is None or s.type != "adsb":
             return None
-        pos = None if d.position is None else tuple(float(v) for v in d.position)
-        return (d.sensor, "fix", _hashable(d.icao24), d.lat, d.lon, d.alt_m, pos)
+        if d.lat is not None and d.lon is not None:
+            where = ("ll", float(d.lat), float(d.lon))
+        elif d.position is not None:
+            where = ("en", float(d.position[0]), float(d.position[1]))
+        else:
+            return None
+        return (d.sensor, "fix", _hashable(d.icao24), where)
 
     def _check(self, d) -> str | None:
         if not isinstance(d, Detection):
