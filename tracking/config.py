@@ -299,7 +299,9 @@ class TrackerConfig:
     detection keys are remembered for duplicate detection; ``reject_stale_fixes`` an
     ADS-B report repeating the position of its aircraft's report accepted within
     ``duplicate_window_s`` at a later time (a state-vector feed's last known position) is
-    rejected as ``stale``; two tracks whose
+    rejected as ``stale``; ``adsb_identity`` a track that took an ADS-B report of an
+    aircraft (``icao24``) is that aircraft's: it takes no other aircraft's reports, and a
+    report its own track gated goes to no other track; two tracks whose
     6-D states agree inside the ``merge_probability`` chi-square quantile of
     their summed covariances (candidates within ``merge_radius_m``) are one
     target and the younger is dropped (0 disables); ``report_coasting``: a
@@ -337,6 +339,7 @@ class TrackerConfig:
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
     reject_stale_fixes: bool = True
+    adsb_identity: bool = True
     merge_probability: float = 0.0
     merge_radius_m: float = 50.0
     report_coasting: Any = "range"
@@ -379,6 +382,8 @@ class TrackerConfig:
             problems.append(f"soft_association must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
         else:
             object.__setattr__(self, "soft_association", tuple(sa or ()))
+        if not isinstance(self.adsb_identity, bool):
+            problems.append(f"adsb_identity must be true or false, got {self.adsb_identity!r}")
         if not isinstance(self.reject_stale_fixes, bool):
             problems.append(f"reject_stale_fixes must be true or false, got {self.reject_stale_fixes!r}")
         if not isinstance(self.bearings_wait_for_velocity, bool):

@@ -380,6 +380,7 @@ class Tracker:
             p0=np.zeros((0, 3)), R0=np.zeros((0, 3, 3)), hold=np.zeros(0, np.int64),
             t_hgt=np.zeros(0), log_qv=np.zeros(0), dz_sum=np.zeros(0), dz_var=np.zeros(0),
             span_lw=np.zeros((0, self._n_cams, len(self._span_log_m))),
+            icao=np.zeros(0, np.int64),
         )
         return cols
 
@@ -723,6 +724,11 @@ class Tracker:
             reach = (range_beyond_sensor(x6[:, :3], P6[:, :3, :3], sensor.position_array, sensor.max_range_m)
                      if cfg.gate_coverage or cfg.coverage_pd else None)
             pt, pdet, ll, nis, covered = self._gate(sensor, meas_all, z_all, pred, x6, reach)
+            det_icao = None
+            if sensor.type == "adsb" and cfg.adsb_identity:
+                det_icao = np.array([self._identity(d) for d in dets], np.int64)
+                keep = _identity_pairs(c["icao"][pt], det_icao[pdet], pdet, M)
+                pt, pdet, ll, nis = pt[keep], pdet[keep], ll[keep], nis[keep]
             pd = float(np.clip(sensor.p_detect, 1e-6, 1.0 - 1e-6))
             log_pd = np.full(N, np.log(pd))
             if cfg.coverage_pd and sensor.type != "adsb":
@@ -857,6 +863,9 @@ class Tracker:
                 c["n_loc"][updated] += 1
             # Consecutive misses of a track: the fewest among the sensors that have seen it.
             c["misses"] = self._lost_count(c)
+            if det_icao is not None and len(at):
+                code = det_icao[ad]
+                c["icao"][at[code >= 0]] = code[code >= 0]
             self._used_ids = {}
             for i, j in zip(at.tolist(), ad.tolist()):
                 self._used_ids.setdefault(i, []).append(dets[j])
@@ -2170,6 +2179,7 @@ class Tracker:
             t_hgt=np.array([b.t if self._sensor_bits(b.detections) & self._height_bits else -np.inf for b in born], float),
             log_qv=np.zeros(k), dz_sum=np.zeros(k), dz_var=np.zeros(k),
             span_lw=np.full((k, self._n_cams, len(self._span_log_m)), -np.log(len(self._span_log_m))),
+            icao=np.array([max((self._identity(d) for d in b.detections), default=-1) for b in born], np.int64),
         )
         self._next_id += k
         self.stats["tracks_started"] += k
@@ -2245,6 +2255,17 @@ class Tracker:
         m = np.where(active_min < big, active_min, passive_lost)
         return np.where(m == big, 0, m).astype(np.int64)
 
+    def _identity(self, d) -> int:
+        """The aircraft identity of an ADS-B report as an integer (its 24-bit ``icao24``
+        address; another string: a stable 62-bit hash of it; -1: none or not ADS-B)."""
+        if not self.config.adsb_identity or d.icao24 is None or self._sensors[d.sensor].type != "adsb":
+            return -1
+        a = str(d.icao24).strip().lower()
+        try:
+            return int(a, 16) if 0 < len(a) <= 6 else _stable_hash(a)
+        except ValueError:
+            return _stable_hash(a)
+
     def _sensor_bits(self, dets) -> int:
         bits = 0
         for d in dets:
@@ -2288,6 +2309,25 @@ def _horizontal_var_max(P6: np.ndarray) -> np.ndarray:
     """Largest eigenvalue (m^2) of each 2x2 horizontal position covariance, in closed form."""
     a_, b_, d_ = P6[:, 0, 0], P6[:, 0, 1], P6[:, 1, 1]
     return 0.5 * (a_ + d_) + np.sqrt(0.25 * (a_ - d_) ** 2 + b_**2)
+
+
+def _stable_hash(text: str) -> int:
+    import hashlib
+
+    return (1 << 24) + (int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "little") >> 3)
+
+
+def _identity_pairs(track_code: np.ndarray, det_code: np.ndarray, pdet: np.ndarray, M: int) -> np.ndarray:
+    """Mask of the gated (track, ADS-B report) pairs an aircraft's identity allows.
+
+    A track that took a report of aircraft A is A's: it takes no report of another aircraft;
+    and a report of A that A's track gated goes to no other track. Reports and tracks
+    without an identity (-1) pair as before.
+    """
+    keep = (track_code < 0) | (det_code < 0) | (track_code == det_code)
+    own = np.zeros(M, bool)
+    own[pdet[(det_code >= 0) & (track_code == det_code)]] = True
+    return keep & ~(own[pdet] & (track_code != det_code))
 
 
 def _hashable(x):
