@@ -1256,3 +1256,15 @@ def test_adsb_identity_keeps_each_aircraft_on_its_own_track():
     assert sum(_crossing_aircraft_mix(True, s) for s in seeds) == 0
     with __import__("pytest").raises(ValueError, match="adsb_identity"):
         TrackerConfig(adsb_identity=1)
+
+
+def test_adsb_identity_codes():
+    site = Site(sensors=(Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=3.0, max_range_m=5000.0),
+                         radar(pd=1.0)))
+    tr = Tracker(site)
+    code = lambda icao, sensor="ads": tr._identity(Detection(t=0.0, sensor=sensor, id=1, position=(0.0, 0.0, 0.0), icao24=icao))
+    assert code("4CA1F2") == code(" 4ca1f2 ") == 0x4CA1F2
+    assert code("N12345-XY") == code("N12345-XY") > 0xFFFFFF  # not hex: a stable hash above the 24-bit range
+    assert code(None) == code("") == code("4ca1f2", sensor="r1") == -1  # no identity, or not ADS-B
+    assert Tracker(site, adsb_identity=False)._identity(
+        Detection(t=0.0, sensor="ads", id=1, position=(0.0, 0.0, 0.0), icao24="4ca1f2")) == -1

@@ -2261,6 +2261,8 @@ class Tracker:
         if not self.config.adsb_identity or d.icao24 is None or self._sensors[d.sensor].type != "adsb":
             return -1
         a = str(d.icao24).strip().lower()
+        if not a:
+            return -1
         try:
             return int(a, 16) if 0 < len(a) <= 6 else _stable_hash(a)
         except ValueError:
