@@ -28,8 +28,8 @@ GOSPA, RMSE, NEES, MOTA, ID switches and time per scan.
 Truth velocity (``--truth-velocity``): by default the derivative of the
 resampled positions, the path the sensors are simulated from
 (``path_velocity``); ``recorded`` takes the recording's ground speed and
-track instead, which on these samples differ from the positions' derivative
-by a median 0.75 m/s (scaled) and up to 22 m/s. Only the velocity half of the
+track instead, which on ``quickstart`` differ from the positions' derivative
+by a median 0.72 m/s (scaled) and up to 11.6 m/s. Only the velocity half of the
 6-D NEES depends on the choice.
 
 Other samples of the package (``--sample PATH``, e.g. the calibration flights,
@@ -49,6 +49,7 @@ from __future__ import annotations
 import glob
 import io
 import os
+import warnings
 import zipfile
 
 import _common as C
@@ -87,12 +88,10 @@ def find_sample(path=None):
     return None, "traffic quickstart sample not found (pip download traffic --no-deps -d .whl)"
 
 
-def load_enu(data: bytes, clean: bool = True):
-    """DataFrame of the sample with ENU columns (m) and ENU velocity (m/s) about the median position.
-
-    ``clean``: drop stale repeated fixes and single-fix glitches (``stale_fixes``,
-    ``position_glitches``); False keeps every airborne row, as a live feed would send it
-    (the origin is the same either way)."""
+def read_sample(data: bytes):
+    """Every airborne row of the sample, as a live feed would send it: a DataFrame with ENU
+    columns (m) and ENU velocity (m/s) about the median position, sorted by aircraft and
+    time, with a ``stale`` column (:func:`stale_fixes`), and the origin."""
     import pandas as pd
     from droneshield.core.frames import GeodeticOrigin, geodetic_to_enu
 
@@ -119,22 +118,31 @@ def load_enu(data: bytes, clean: bool = True):
     vz = (np.nan_to_num(df.vertical_rate.to_numpy(float)) if "vertical_rate" in df.columns else np.zeros(len(df))) * FPM
     t = (df.timestamp - df.timestamp.min()).dt.total_seconds().to_numpy()
     out = pd.DataFrame({"icao24": df.icao24.to_numpy(), "t": t, "e": enu[:, 0], "n": enu[:, 1], "u": enu[:, 2],
-                        "ve": gs * np.sin(trk), "vn": gs * np.cos(trk), "vu": vz})
-    if not clean:
-        # A held fix repeats the same latitude/longitude, often with a fresh altitude, whose
-        # ENU east/north differ from the fix's in the last bits (the ENU axes tilt with
-        # distance from the origin): the feed re-sends the fix's horizontal position.
-        out["stale"] = stale
-        for c in ("e", "n"):
-            out[c] = out[c].where(~stale).groupby(out["icao24"]).ffill()
-        out.attrs["stale_fixes_removed"] = out.attrs["glitches_removed"] = 0
-        return out, origin
-    out = out[~stale].reset_index(drop=True)
+                        "ve": gs * np.sin(trk), "vn": gs * np.cos(trk), "vu": vz, "stale": stale})
+    # A held fix repeats the same latitude/longitude, often with a fresh altitude, whose ENU
+    # east/north differ from the fix's in the last bits (the ENU axes tilt with distance from
+    # the origin): the feed re-sends the fix's horizontal position.
+    for c in ("e", "n"):
+        out[c] = out[c].where(~stale).groupby(out["icao24"]).ffill()
+    return out, origin
+
+
+def clean_sample(raw):
+    """The rows of :func:`read_sample` without stale repeated fixes and single-fix glitches
+    (:func:`stale_fixes`, :func:`position_glitches`); counts in ``attrs``."""
+    stale = raw["stale"].to_numpy()
+    out = raw[~stale].drop(columns="stale").reset_index(drop=True)
     glitch = position_glitches(out)
     out = out[~glitch].reset_index(drop=True)
     out.attrs["stale_fixes_removed"] = int(stale.sum())
     out.attrs["glitches_removed"] = int(glitch.sum())
-    return out, origin
+    return out
+
+
+def load_enu(data: bytes, clean: bool = True):
+    """:func:`read_sample`, then (``clean``) :func:`clean_sample`: the DataFrame and the origin."""
+    raw, origin = read_sample(data)
+    return (clean_sample(raw) if clean else raw), origin
 
 
 def stale_fixes(df):
@@ -178,27 +186,22 @@ def path_velocity(P, dt_s: float, fallback=None):
 
     A recording's own velocity (ground speed and track from the ADS-B velocity messages) need
     not be the derivative of its positions (separate messages, separate timestamps): on the
-    ``quickstart`` window the two differ by a median 0.75 m/s (scaled; 90th percentile 3.0, the
-    largest 22 m/s) and on the calibration flights by 3.3 m/s. The sensors are simulated from
+    ``quickstart`` window the two differ by a median 0.72 m/s (scaled; 90th percentile 2.6, the
+    largest 11.6 m/s) and on the ``bornholm`` calibration flight by 3.3 m/s. The sensors are simulated from
     the positions, so the tracker can only estimate this velocity; scoring its 6-D NEES against
     the other would score the recording's inconsistency.
     """
     V = np.full(P.shape, np.nan) if fallback is None else np.array(fallback, dtype=float, copy=True)
-    ok = np.all(np.isfinite(P), axis=-1)
     if P.shape[1] < 2:
         return V
-    fwd = np.zeros(ok.shape, bool)
-    bwd = np.zeros(ok.shape, bool)
-    fwd[:, :-1] = ok[:, :-1] & ok[:, 1:]
-    bwd[:, 1:] = ok[:, 1:] & ok[:, :-1]
-    D = np.zeros(P.shape)
-    D[:, :-1] = np.where(fwd[:, :-1, None], (P[:, 1:] - P[:, :-1]) / dt_s, 0.0)
-    back = np.zeros(P.shape)
-    back[:, 1:] = np.where(bwd[:, 1:, None], (P[:, 1:] - P[:, :-1]) / dt_s, 0.0)
-    both, only_f, only_b = fwd & bwd, fwd & ~bwd, bwd & ~fwd
-    V[both] = 0.5 * (D[both] + back[both])
-    V[only_f] = D[only_f]
-    V[only_b] = back[only_b]
+    step = np.diff(P, axis=1) / dt_s  # NaN across a gap
+    side = np.full((2,) + P.shape, np.nan)
+    side[0, :, 1:], side[1, :, :-1] = step, step  # backward and forward difference at each sample
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a sample with neither neighbour
+        d = np.nanmean(side, axis=0)  # central where both exist, one-sided at a segment's ends
+    has = np.all(np.isfinite(d), axis=-1)
+    V[has] = d[has]
     return V
 
 
@@ -305,7 +308,8 @@ def main(argv=None) -> int:
     from droneshield.evaluation import evaluate_tracks
 
     try:
-        df, origin = load_enu(data)
+        raw, origin = read_sample(data)
+        df = clean_sample(raw)
     except (ValueError, OSError) as e:  # a sample we cannot read (gzip, JSON, columns): say which and why
         C.emit({"benchmark": "real_adsb", "sample": where, "error": str(e)})
         return 2
@@ -320,7 +324,6 @@ def main(argv=None) -> int:
     truth = C.truth_states(traj, ids)
     feed_rows = None
     if args.adsb_feed:
-        raw, _ = load_enu(data, clean=False)
         feed_rows = adsb_feed(raw, t0, args.window_s, args.scale, args.radius_m)
         site = make_site(args.radius_m, adsb=True)
         dets = sorted([*dets, *feed_rows], key=lambda d: d.t)
