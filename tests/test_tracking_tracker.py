@@ -3,6 +3,7 @@ import dataclasses
 import time
 
 import numpy as np
+import pytest
 from _tracking_helpers import by_time, passive_site, radar, simulate
 from droneshield.core.types import Detection, Sensor, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
@@ -249,8 +250,6 @@ def test_config_file_and_unknown_keys(tmp_path):
     p.write_text("associator: gnn\nlag_s: 1.5\nconfirm: {m: 2, n: 4}\n")
     t = Tracker(Site(sensors=(radar(),)), str(p))
     assert t.config.lag_s == 1.5 and t.config.confirm["m"] == 2 and t.config.delete["max_misses"] == 6
-    import pytest
-
     with pytest.raises(ValueError, match="unknown keys"):
         TrackerConfig.from_dict({"lagg_s": 1})
 
@@ -1117,8 +1116,6 @@ def test_a_level_flyer_keeps_the_motion_models_vertical_noise():
 
 
 def test_vertical_noise_config_is_validated():
-    import pytest
-
     with pytest.raises(ValueError, match="min_scale"):
         TrackerConfig(vertical_noise={"min_scale": 2.0})
     with pytest.raises(ValueError, match="unknown vertical_noise keys"):
@@ -1224,8 +1221,6 @@ def test_stale_check_is_per_aircraft_and_config_is_validated():
     tracker.process([Detection(t=1.0, sensor="ads", id="b", position=pos, icao24="bbbbbb")])
     tracker.process([Detection(t=2.0, sensor="ads", id="c", position=pos, icao24="aaaaaa")])
     assert tracker.stats["stale"] == 1 and tracker.stats["accepted"] == 2
-    import pytest
-
     with pytest.raises(ValueError, match="reject_stale_fixes"):
         TrackerConfig(reject_stale_fixes="yes")
 
@@ -1254,7 +1249,7 @@ def test_adsb_identity_keeps_each_aircraft_on_its_own_track():
     seeds = range(12)
     assert sum(_crossing_aircraft_mix(False, s) for s in seeds) > 0
     assert sum(_crossing_aircraft_mix(True, s) for s in seeds) == 0
-    with __import__("pytest").raises(ValueError, match="adsb_identity"):
+    with pytest.raises(ValueError, match="adsb_identity"):
         TrackerConfig(adsb_identity=1)
 
 
