@@ -93,7 +93,10 @@ def load_config(path_or_file, defaults: Mapping | None = None) -> dict:
     Raises :class:`ConfigError` naming file, line and key for every problem.
     """
     with open_text_in(path_or_file) as (stream, source):
-        text = text_of(stream)
+        try:
+            text = text_of(stream, source)
+        except FormatError as exc:  # a byte that is not UTF-8
+            raise ConfigError(exc.issues, source) from None
     is_json = isinstance(path_or_file, (str, os.PathLike)) and str(path_or_file).lower().endswith(".json")
     lines: dict = {}
     if is_json:

@@ -27,6 +27,11 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 import numpy as np
+from droneshield.core.formats.common import (
+    open_text_file,
+    stdin_text,
+    undecodable_issue,
+)
 
 from .score import COMPONENTS, EvidenceError, check_evidence
 
@@ -70,6 +75,9 @@ def _reject_constant(name: str):
 
 def _parse_line(text: str, fname: str, lineno: int):
     issues: list[IncidentIssue] = []
+    bad = undecodable_issue(text, fname, lineno)
+    if bad is not None:
+        return None, [IncidentIssue(fname, lineno, bad.field, bad.message, bad.value)]
     try:
         obj = json.loads(text, parse_constant=_reject_constant)
     except (json.JSONDecodeError, ValueError) as exc:
@@ -115,10 +123,10 @@ def read_incidents(path_or_file: str | IO[str]) -> IncidentReadResult:
         fname = getattr(path_or_file, "name", "<stream>")
         lines = path_or_file.read().splitlines()
     elif path_or_file == "-":
-        fname, lines = "<stdin>", sys.stdin.read().splitlines()
+        fname, lines = "<stdin>", stdin_text().read().splitlines()
     else:
         fname = str(path_or_file)
-        with open(path_or_file, "r", encoding="utf-8") as f:
+        with open_text_file(path_or_file) as f:  # a byte that is not UTF-8 is reported for its line
             lines = f.read().splitlines()
     records: list[Incident] = []
     issues: list[IncidentIssue] = []

@@ -400,6 +400,8 @@ def read_weights_file(path_or_file: str | IO[str]) -> dict:
         else:
             with open(path_or_file, "r", encoding="utf-8") as f:
                 text = f.read()
+    except UnicodeDecodeError as exc:
+        raise WeightsFileError(f"{name}: not a valid weights file: byte {exc.start} is not UTF-8") from None
     except OSError as exc:
         raise WeightsFileError(f"{name}: cannot read weights file: {exc}") from exc
     try:

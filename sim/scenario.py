@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import yaml
 from droneshield.core.formats import FormatError, site_from_dict
+from droneshield.core.formats.common import open_text_file, stdin_text, undecodable
 from droneshield.core.types import Detection, Site, TruthState
 
 from .confusers import aircraft_plan, bird_plan
@@ -326,18 +327,19 @@ def named_scenarios() -> list[str]:
 
 def load_scenario(name_or_path: str) -> Scenario:
     """A shipped scenario by name, or a scenario YAML file by path (``-`` for stdin)."""
-    import sys
-
     if name_or_path == "-":
-        text, source = sys.stdin.read(), "<stdin>"
+        text, source = stdin_text().read(), "<stdin>"
     elif os.path.exists(name_or_path):
-        with open(name_or_path, encoding="utf-8") as fh:
+        with open_text_file(name_or_path) as fh:
             text, source = fh.read(), name_or_path
     else:
         res = importlib.resources.files("droneshield.sim") / "scenarios" / f"{name_or_path}.yaml"
         if not res.is_file():
             raise ValueError(f"unknown scenario {name_or_path!r}: not a file, and not one of {named_scenarios()}")
         text, source = res.read_text(encoding="utf-8"), f"{name_or_path}.yaml"
+    bad = undecodable(text)
+    if bad is not None:
+        raise ScenarioError([f"line {bad[0]}: not valid UTF-8: byte 0x{bad[2]:02x} at column {bad[1]}"], source)
     try:
         doc = yaml.safe_load(io.StringIO(text))
     except yaml.YAMLError as exc:

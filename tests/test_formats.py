@@ -232,6 +232,46 @@ def test_issue_string_names_file_line_field_and_expected_value(tmp_path):
     assert issue.value == 360.5 and issue.line == 2 and issue.file == str(p)
 
 
+def test_a_line_that_is_not_utf8_is_reported_and_the_lines_after_it_still_read(tmp_path):
+    p = tmp_path / "detections.jsonl"
+    p.write_bytes(b'\xef\xbb\xbf{"t": 0, "sensor": "rf1", "az_deg": 10}\n'  # a BOM, then a good line
+                  b'{"t": 1, "sensor": "rf1", "az_deg": 1\xff0}\n'       # a byte that is not UTF-8
+                  b'{"t": 2, "sensor": "rf1", "az_deg": 20, "class": "caf\xc3\xa9"}\n')  # valid UTF-8
+    res = F.read_detections(str(p))
+    assert [(d.t, d.az_deg) for d in res.records] == [(0.0, 10.0), (2.0, 20.0)]
+    assert res.records[1].cls == "caf\u00e9"
+    (issue,) = res.issues
+    assert (issue.line, issue.field) == (2, "encoding")
+    assert str(issue).startswith(f"{p}:2: encoding: not valid UTF-8: byte 0xff at column 38")
+
+
+def test_a_whole_document_with_a_byte_that_is_not_utf8_names_its_line(tmp_path):
+    text = site_text().encode()
+    at = text.index(b"acme")
+    p = tmp_path / "site.json"
+    p.write_bytes(text[:at] + b"\xe9" + text[at:])
+    (issue,) = F.read_site_result(str(p)).issues
+    assert issue.field == "encoding" and issue.line == text[:at].count(b"\n") + 1
+    with pytest.raises(F.FormatError, match="not valid UTF-8: byte 0xe9"):
+        F.read_site(str(p))
+    cfg = tmp_path / "c.yaml"
+    cfg.write_bytes(b"associator: gnn\n# caf\xe9\n")
+    with pytest.raises(ConfigError, match=r"c\.yaml:2: encoding: not valid UTF-8: byte 0xe9 at column 6"):
+        load_config(str(cfg))
+
+
+def test_a_compressed_or_binary_file_is_refused_whole_not_line_by_line(tmp_path):
+    import gzip
+
+    p = tmp_path / "detections.jsonl"
+    p.write_bytes(gzip.compress(b'{"t": 0, "sensor": "rf1", "az_deg": 10}\n' * 50))
+    with pytest.raises(F.BinaryFileError, match="gzip-compressed data, not a UTF-8 text file"):
+        F.read_detections(str(p))
+    p.write_bytes(b'{"t": 0, "sensor": "rf1", "az_deg": 10}\n\x00\x01\x02\n')
+    with pytest.raises(F.BinaryFileError, match="binary data"):
+        F.read_detections(str(p))
+
+
 def test_integers_are_accepted_as_floats_and_stored_as_floats():
     (d,) = F.read_detections(io.StringIO('{"t": 3, "sensor": "rf1", "az_deg": 90, "confidence": 1}\n')).records
     assert (d.t, d.az_deg, d.confidence) == (3.0, 90.0, 1.0) and type(d.t) is float and d.id == 0

@@ -76,3 +76,19 @@ def test_track_cli_counts_a_line_with_several_problems_once(tmp_path, capsys):
     summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
     assert summary["bad_lines"] == 2
     assert summary["format_issues"] == len(reported) > 2
+
+
+def test_track_cli_reports_a_line_that_is_not_utf8_and_tracks_the_rest(tmp_path, capsys):
+    site_path, text, dets = _files(tmp_path)
+    lines = text.encode().splitlines()
+    lines.insert(4, b'{"t": 0.7, "sensor": "r1", "az_deg": 1\xc30, "el_deg": 1, "range_m": 100}')
+    det_path = tmp_path / "d.jsonl"
+    det_path.write_bytes(b"\n".join(lines) + b"\n")
+    out_path = tmp_path / "tracks.jsonl"
+    rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(out_path)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert f"{det_path}:5: encoding: not valid UTF-8: byte 0xc3" in err
+    summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
+    assert summary["bad_lines"] == 1 and summary["detections"] == len(dets)
+    assert formats.read_tracks(str(out_path)).records  # the rest was tracked

@@ -25,7 +25,14 @@ from .assessments import (
     read_assessments,
     write_assessments,
 )
-from .common import FormatError, FormatIssue, ReadResult, load_schema, schema_validator
+from .common import (
+    BinaryFileError,
+    FormatError,
+    FormatIssue,
+    ReadResult,
+    load_schema,
+    schema_validator,
+)
 from .detections import (
     detection_from_dict,
     detection_to_dict,
@@ -57,6 +64,7 @@ __all__ = [
     "ALERT_LEVELS",
     "EVIDENCE_KEYS",
     "FORMATS",
+    "BinaryFileError",
     "FormatError",
     "FormatIssue",
     "ReadResult",

@@ -105,10 +105,77 @@ def _source_name(obj) -> str:
     return str(getattr(obj, "name", "<stream>"))
 
 
+_UNDECODABLE = re.compile("[\udc80-\udcff]")
+
+
+def undecodable(text: str) -> tuple[int, int, int] | None:
+    """``(line, column, byte)`` (1-based) of the first byte of ``text`` that was not valid UTF-8, else ``None``.
+
+    Files and stdin are read with ``errors="surrogateescape"``: a byte that is
+    not UTF-8 becomes a lone surrogate (U+DC80-U+DCFF) instead of stopping the
+    whole read, so the readers can report that one line and keep going.
+    """
+    m = _UNDECODABLE.search(text)
+    if m is None:
+        return None
+    start = m.start()
+    line = text.count("\n", 0, start) + 1
+    col = start - (text.rfind("\n", 0, start) + 1) + 1
+    return line, col, ord(m.group()) - 0xDC00
+
+
+def undecodable_issue(text: str, source: str, line: int = 1) -> FormatIssue | None:
+    """A :class:`FormatIssue` (field ``encoding``) for the first non-UTF-8 byte of ``text`` (line ``line`` on), else ``None``."""
+    bad = undecodable(text)
+    if bad is None:
+        return None
+    ln, col, byte = bad
+    shown = _UNDECODABLE.sub("\ufffd", text.split("\n")[ln - 1].rstrip("\r"))[:80]
+    return FormatIssue(source, line + ln - 1, "encoding", f"not valid UTF-8: byte 0x{byte:02x} at column {col}", shown)
+
+
+def stdin_text():
+    """``sys.stdin`` set to keep going past bytes that are not UTF-8 (see :func:`undecodable`)."""
+    stream = sys.stdin
+    if getattr(stream, "errors", None) != "surrogateescape" and hasattr(stream, "reconfigure"):
+        try:
+            stream.reconfigure(errors="surrogateescape")
+        except (ValueError, io.UnsupportedOperation):  # pragma: no cover - a replaced stdin that cannot
+            pass
+    return stream
+
+
+class BinaryFileError(OSError):
+    """A file given as text that is binary (compressed, or with NUL bytes): refused whole, not line by line."""
+
+
+_BINARY_MAGIC = ((b"\x1f\x8b", "gzip-compressed"), (b"PK\x03\x04", "zip archive"), (b"\xfd7zXZ\x00", "xz-compressed"),
+                 (b"\x28\xb5\x2f\xfd", "zstd-compressed"))  # neither byte is text; other formats: the NUL test
+
+
+def open_text_file(path):
+    """Open ``path`` for reading as UTF-8 (a leading BOM dropped) that keeps going past bytes that are not UTF-8.
+
+    Raises :class:`BinaryFileError` for a compressed or binary file (its first
+    4 KiB start with a compression format's magic number or hold a NUL byte),
+    which would otherwise be reported as thousands of lines of bad bytes.
+    """
+    f = open(path, encoding="utf-8-sig", errors="surrogateescape")  # noqa: SIM115 (returned open); a BOM is not data
+    head = f.buffer.peek(4096)[:4096]
+    what = next((w for magic, w in _BINARY_MAGIC if head.startswith(magic)), "binary" if b"\x00" in head else None)
+    if what is not None:
+        f.close()
+        raise BinaryFileError(f"{path}: {what} data, not a UTF-8 text file")
+    return f
+
+
 class open_text_in:
     """Context manager: ``"-"`` -> stdin, a path -> opened UTF-8 file, a text stream -> itself (not closed).
 
-    Yields ``(stream, source_name)``.
+    Yields ``(stream, source_name)``. Files and stdin are decoded with
+    ``errors="surrogateescape"``: the line readers report a line with bytes that
+    are not UTF-8 (field ``encoding``) and read on; whole-document readers
+    (:func:`text_of`) raise :class:`FormatError` naming file, line and column.
     """
 
     def __init__(self, path_or_file):
@@ -120,8 +187,8 @@ class open_text_in:
         name = _source_name(a)
         if isinstance(a, (str, os.PathLike)):
             if str(a) == "-":
-                return sys.stdin, name
-            self._stream = open(a, encoding="utf-8-sig")  # a leading BOM is not part of the data
+                return stdin_text(), name
+            self._stream = open_text_file(a)
             self._close = True
             return self._stream, name
         if hasattr(a, "read") or hasattr(a, "__iter__"):
@@ -217,7 +284,13 @@ def iter_json_lines(stream, source: str) -> Iterator[tuple[int, Any, list[Format
     not JSON, not an object, or has a key twice; otherwise ``None``.
     """
     for lineno, text in enumerate(stream, start=1):
+        if lineno == 1 and text.startswith("\ufeff"):  # a BOM on a stream not opened as utf-8-sig (stdin)
+            text = text[1:]
         if not text.strip():
+            continue
+        bad = undecodable_issue(text, source, lineno)
+        if bad is not None:
+            yield lineno, None, [bad]
             continue
         _dup_seen[0] = False
         try:
@@ -541,10 +614,18 @@ def schema_validator(name: str):
     return jsonschema.Draft202012Validator(schema)
 
 
-def text_of(stream) -> str:
+def text_of(stream, source: str | None = None) -> str:
+    """The whole text of ``stream``; :class:`FormatError` (field ``encoding``) if any byte was not UTF-8."""
     if isinstance(stream, io.TextIOBase) or hasattr(stream, "read"):
-        return stream.read()
-    return "".join(stream)
+        text = stream.read()
+    else:
+        text = "".join(stream)
+    text = text.removeprefix("\ufeff")
+    src = source or _source_name(stream)
+    bad = undecodable_issue(text, src)
+    if bad is not None:
+        raise FormatError([bad], src)
+    return text
 
 
 def iter_records(stream, source: str, check: Callable) -> Iterator:

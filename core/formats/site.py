@@ -272,7 +272,10 @@ def site_from_dict(doc: dict, source: str = "<dict>", lines: dict[str, int] | No
 def read_site_result(path_or_file) -> ReadResult[Site]:
     """Read ``site.json`` without raising: ``records`` is ``[site]`` when valid, else ``[]`` with every issue."""
     with open_text_in(path_or_file) as (stream, source):
-        text = text_of(stream)
+        try:
+            text = text_of(stream, source)
+        except FormatError as exc:  # a byte that is not UTF-8
+            return ReadResult([], exc.issues)
     try:
         doc = loads(text)
     except ValueError as exc:

@@ -99,6 +99,8 @@ def _read_swarm(path: str) -> dict:
     with open(path, encoding="utf-8") as f:
         try:
             doc = json.load(f)
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON: byte {exc.start} is not UTF-8") from None
         except json.JSONDecodeError as exc:
             raise ValueError(f"{path}: not valid JSON: {exc}") from exc
     if not isinstance(doc, dict):

@@ -65,7 +65,7 @@ def _batches(items, stats):
 
 def run(args: argparse.Namespace) -> int:
     from droneshield.core import formats
-    from droneshield.core.formats.common import dump_line
+    from droneshield.core.formats.common import dump_line, open_text_file, stdin_text
     from droneshield.tracking import Tracker
     from droneshield.tracking.tracker import REJECT_REASONS
 
@@ -74,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     stats = {"bad_lines": 0, "format_issues": 0, "last_bad": None, "written": 0}
     source = "<stdin>" if args.detections == "-" else args.detections
     with contextlib.ExitStack() as stack:
-        src = sys.stdin if args.detections == "-" else stack.enter_context(open(args.detections, encoding="utf-8"))
+        # Not-UTF-8 bytes are reported for their line (field "encoding"); the rest of the stream is read on.
+        src = stdin_text() if args.detections == "-" else stack.enter_context(open_text_file(args.detections))
         dst = sys.stdout if args.out == "-" else stack.enter_context(open(args.out, "w", encoding="utf-8"))
         items = formats.iter_detections(src, source=source, site=site)
         kept_rows, kept_dets = [], []
