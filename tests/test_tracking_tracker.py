@@ -182,6 +182,43 @@ def test_bad_input_is_counted_per_reason_and_the_rest_processed():
     assert len(tracker.tracks("confirmed")) == 1
 
 
+def test_reports_whose_sigma_or_position_no_sensor_has_are_rejected_and_tracking_goes_on():
+    """A 1e-300 sigma is a zero noise covariance in floating point; a fix 1e300 m away overflows
+    every distance. Both are counted and dropped; the track is unchanged by them."""
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 6.0)
+    site = Site(sensors=(*site.sensors, Sensor("ads", "adsb", (0.0, 0.0, 0.0), sigma_pos_m=10.0, max_range_m=5000.0)))
+    clean, dirty = Tracker(site), Tracker(site)
+    bad = []
+    for k, t in enumerate((1.0, 2.0, 3.0)):
+        bad += [
+            Detection(t=t, sensor="r1", id=f"s{k}", az_deg=30.0, el_deg=5.0, range_m=400.0, sigma_range_m=1e-300),
+            Detection(t=t, sensor="r1", id=f"h{k}", az_deg=30.0, el_deg=5.0, range_m=400.0, sigma_az_deg=1e300),
+            Detection(t=t, sensor="ads", id=f"p{k}", position=(1e300, 0.0, 100.0), icao24="abcdef"),
+            Detection(t=t, sensor="ads", id=f"q{k}", position=(100.0, 0.0, 100.0), sigma_pos_m=1e-300, icao24="abcdef"),
+        ]
+    out_clean, out_dirty = [], []
+    for batch in by_time(dets):
+        t = batch[0].t
+        out_clean += clean.process(batch)
+        out_dirty += dirty.process(batch + [d for d in bad if abs(d.t - t) < 0.5])
+    st = dirty.stats
+    assert (st["sigma_out_of_range"], st["range_out_of_range"]) == (9, 3)
+    assert [(s.track, s.t, s.position) for s in out_dirty] == [(s.track, s.t, s.position) for s in out_clean]
+    assert out_clean and all(np.all(np.isfinite(s.covariance)) for s in out_dirty)
+
+
+def test_a_camera_box_centred_far_off_the_image_is_no_direction_and_is_rejected():
+    from droneshield.core.types import Intrinsics, Orientation
+
+    cam = Sensor("c1", "camera", (0.0, 0.0, 2.0), orientation=Orientation(0.0, 5.0, 0.0),
+                 intrinsics=Intrinsics(1000.0, 1000.0, 640.0, 360.0, 1280, 720), sigma_px=2.0)
+    tracker = Tracker(Site(sensors=(cam,)))
+    tracker.process([Detection(t=0.0, sensor="c1", id="far", bbox=(1e12, 1e12, 1e12 + 10, 1e12 + 10)),
+                     Detection(t=0.0, sensor="c1", id="edge", bbox=(1270.0, 700.0, 1290.0, 730.0)),  # centre just off
+                     Detection(t=0.0, sensor="c1", id="in", bbox=(600.0, 300.0, 620.0, 320.0))])
+    assert tracker.stats["angle_out_of_range"] == 1 and tracker.stats["accepted"] == 2
+
+
 def test_silent_sensor_loses_no_confirmed_track():
     site, dets = _two_sensor_stream(seed=3)
     dets = [d for d in dets if not (d.sensor == "r1" and d.t >= 8.0)]  # r1 goes silent at t=8

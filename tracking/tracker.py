@@ -71,6 +71,7 @@ REJECT_REASONS = (
     "missing_field",
     "angle_out_of_range",
     "range_out_of_range",
+    "sigma_out_of_range",
     "too_old",
     "future",
     "duplicate",
@@ -83,6 +84,12 @@ _REQUIRED = {"rf": ("az_deg",), "acoustic": ("az_deg",), "radar": ("az_deg", "ra
 _LOCALISING = ("radar", "adsb")
 _NUMERIC = ("t", "confidence", "az_deg", "el_deg", "range_m", "lat", "lon", "alt_m",
             "sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_px", "sigma_pos_m")
+# A report's own sigma must be one a sensor can have: (smallest, largest); None = 10x the sensor's
+# max_range_m. Below the floor (0.36 arcsec, 1 mm, 1/1000 px) no counter-drone sensor measures, and
+# the report would pin every track that gates it (a 1e-300 sigma makes its noise covariance 0 in
+# floating point); above the ceiling the report carries no information about the angle or position.
+_SIGMA_BOUNDS = {"sigma_az_deg": (1e-4, 180.0), "sigma_el_deg": (1e-4, 90.0), "sigma_range_m": (1e-3, None),
+                 "sigma_px": (1e-3, 1e5), "sigma_pos_m": (1e-3, None)}
 
 
 @dataclass
@@ -561,14 +568,26 @@ class Tracker:
             return "angle_out_of_range"
         if d.range_m is not None and not (0.0 < d.range_m <= 10.0 * s.max_range_m):
             return "range_out_of_range"
-        for f in ("sigma_az_deg", "sigma_el_deg", "sigma_range_m", "sigma_px", "sigma_pos_m"):
+        if s.type == "adsb" and d.position is not None and not (
+                math.dist(tuple(map(float, d.position)), s.position) <= 10.0 * s.max_range_m):
+            return "range_out_of_range"
+        for f, (lo, hi) in _SIGMA_BOUNDS.items():
             v = getattr(d, f)
-            if v is not None and v <= 0:
+            if v is None:
+                continue
+            if v <= 0:
                 return "invalid"
+            if not (lo <= v <= (10.0 * s.max_range_m if hi is None else hi)):
+                return "sigma_out_of_range"
         if d.bbox is not None:
-            u0, v0, u1, v1 = d.bbox
+            u0, v0, u1, v1 = (float(x) for x in d.bbox)
             if not (u1 >= u0 and v1 >= v0):
                 return "invalid"
+            k = s.intrinsics
+            # The box's centre is a direction in the camera's view: beyond one image size off
+            # the image it is no direction the camera can see.
+            if k is not None and not (-k.width <= 0.5 * (u0 + u1) <= 2 * k.width and -k.height <= 0.5 * (v0 + v1) <= 2 * k.height):
+                return "angle_out_of_range"
         return None
 
     def _group(self, dets: list[Detection]) -> list[_Scan]:
