@@ -92,3 +92,28 @@ def test_track_cli_reports_a_line_that_is_not_utf8_and_tracks_the_rest(tmp_path,
     summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
     assert summary["bad_lines"] == 1 and summary["detections"] == len(dets)
     assert formats.read_tracks(str(out_path)).records  # the rest was tracked
+
+
+def test_track_cli_follows_a_silence_and_ignores_an_outlier_clock_at_the_head(tmp_path, capsys):
+    # One line stamped 1e9 s first, then the recording with a 60 s silence in the middle.
+    site_path, text, dets = _files(tmp_path)
+    lines = text.splitlines()
+    head = json.loads(lines[0])
+    head.update(t=1e9, id="outlier")
+    rows = []
+    for ln in lines:
+        d = json.loads(ln)
+        if d["t"] >= 6.0:
+            d["t"] += 60.0
+        rows.append(json.dumps(d))
+    det_path = tmp_path / "d.jsonl"
+    det_path.write_text("\n".join([json.dumps(head), *rows]) + "\n")
+    out_path = tmp_path / "tracks.jsonl"
+    rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(out_path)])
+    err = capsys.readouterr().err
+    assert rc == 0
+    summary = json.loads(err.strip().splitlines()[-1].split("droneshield track: ", 1)[1])
+    assert summary["rejected"] == {"future": 1}
+    assert summary["stream_clock"]["clock_restarts"] == 1 and summary["stream_clock"]["clock_jumps"] == 1
+    tracks = formats.read_tracks(str(out_path)).records
+    assert any(r.t < 6.0 for r in tracks) and any(r.t > 66.0 and r.status == "confirmed" for r in tracks)

@@ -99,6 +99,121 @@ def _two_sensor_stream(seed=0):
     return site, simulate(site, targets, 20.0, period_s=0.5, clutter=1, seed=seed)
 
 
+def _feed(tracker, batches, drain=True):
+    out = []
+    for b in batches:
+        out += tracker.process(b)
+    if drain:
+        out += tracker.drain()
+    return [(x.track, x.t, x.status, tuple(x.position)) for x in out]
+
+
+def _shifted(d, dt, tag):
+    return dataclasses.replace(d, t=d.t + dt, id=f"{d.id}-{tag}")
+
+
+def test_one_report_with_a_clock_error_loses_no_other_report():
+    # A report stamped 20 s ahead used to move the stream time 20 s at once: every other
+    # report of those 20 s was then "too_old". It waits; the stream contradicts it; it runs
+    # when the stream time comes to it. Tracking is the clean run's until then.
+    site, dets = _two_sensor_stream()
+    glitch = _shifted(next(d for d in dets if d.t >= 8.0 and d.sensor == "r1"), 20.0, "late-clock")
+    batches = by_time(dets)
+    k = next(i for i, b in enumerate(batches) if b[0].t >= 8.0)
+    tracker = Tracker(site)
+    got = _feed(tracker, [*batches[:k], [glitch], *batches[k:]], drain=False)
+    assert tracker.stats["too_old"] == 0 and tracker.stats["future"] == 0
+    assert got == _feed(Tracker(site), batches, drain=False)
+    # Its time (28 s) lies past the stream's end: it runs at the end of the stream, where the
+    # tracks, 8 s without a report, are deleted.
+    assert tracker._held and {r[2] for r in _feed(tracker, [])} == {"deleted"}
+    assert tracker.stats["accepted"] == len(dets) + 1
+
+
+def test_a_report_ahead_of_a_clock_it_cannot_reach_is_future_and_the_stream_is_unchanged():
+    site, dets = _two_sensor_stream()
+    clean = _feed(Tracker(site), by_time(dets))
+    batches = by_time(dets)
+    far = _shifted(batches[10][0], 1e6, "far")
+    tracker = Tracker(site)
+    assert _feed(tracker, [*batches[:10], [far], *batches[10:]]) == clean
+    assert tracker.stats["future"] == 1
+
+
+def test_a_silence_longer_than_max_future_is_followed_not_cut_off():
+    # Every sensor silent for 60 s (a quiet site, a gap in a recording): the first reports
+    # after it lie beyond max_future_s (30 s). They corroborate each other (two sensors),
+    # the stream time jumps, and the second half is tracked like the first.
+    site, dets = _two_sensor_stream()
+    first = [d for d in dets if d.t < 10.0]
+    second = [_shifted(d, 60.0, "after") for d in dets if d.t >= 10.0]
+    tracker = Tracker(site)
+    rows = _feed(tracker, by_time(first + second))
+    st = tracker.stats
+    assert st["future"] == 0 and st["too_old"] == 0 and st["clock_jumps"] == 1
+    late = {r[0] for r in rows if r[1] >= 70.0 and r[2] == "confirmed"}
+    assert len(late) == 2  # both drones tracked after the silence
+
+
+def test_a_persistently_wrong_sensor_clock_does_not_move_the_stream():
+    # r2's clock runs 20 s ahead for the whole stream: it never corroborates itself against
+    # r1, which goes on at the true time; r1's reports are all used.
+    site, dets = _two_sensor_stream()
+    only_r1 = [d for d in dets if d.sensor == "r1"]
+    ref_rows = _feed(Tracker(site), by_time(only_r1), drain=False)
+    wrong = [d if d.sensor == "r1" else _shifted(d, 20.0, "skew") for d in dets]
+    tracker = Tracker(site)
+    rows = _feed(tracker, by_time(sorted(wrong, key=lambda d: d.t)), drain=False)
+    assert tracker.stats["too_old"] == 0 and tracker.stats["clock_jumps"] == 0
+    # r2's reports are all stamped 20-40 s: none is due (within lag_s of the stream time)
+    # before r1's stream reaches 18 s, so until then the tracking is r1's alone; the rest
+    # wait for the end of the stream.
+    assert [r for r in rows if r[1] < 17.9] == [r for r in ref_rows if r[1] < 17.9]
+    assert tracker.stats["accepted"] == len(dets) and tracker.stats["future"] == 0
+    assert all(x.t >= 18.0 for x in tracker._held)
+
+
+@pytest.mark.parametrize("head_t", [1e9, -1e9, 30.0])
+def test_one_report_at_the_head_of_a_stream_does_not_set_its_clock(head_t):
+    site, dets = _two_sensor_stream()
+    clean = _feed(Tracker(site), by_time(dets))
+    head = dataclasses.replace(dets[0], t=head_t, id="head")
+    tracker = Tracker(site)
+    got = _feed(tracker, [[head], *by_time(dets)])
+    st = tracker.stats
+    assert st["too_old"] + st["future"] == 1 and st["accepted"] == len(dets)
+    # 1e9 and 30 s ran first, provisionally, and were undone (a clock restart); -1e9 ran
+    # first too: the stream's reports lie beyond max_future_s of it.
+    assert st["clock_restarts"] == 1
+    assert got == clean
+
+
+def test_a_lone_first_scan_runs_at_once_and_a_single_scan_stream_is_tracked_at_drain():
+    site = Site(sensors=(radar(pd=1.0),))
+    d = Detection(t=5.0, sensor="r1", id="only", az_deg=30.0, el_deg=5.0, range_m=800.0)
+    tracker = Tracker(site)
+    tracker.process([d])
+    assert tracker.n_tracks == 1  # provisional clock: the state is there at once
+    tracker.drain()
+    assert tracker.stats["accepted"] == 1 and tracker.stats["future"] == tracker.stats["too_old"] == 0
+
+
+def test_scans_waiting_for_the_clock_are_bounded():
+    # Isolated reports 100 s apart with no stream between them never corroborate a clock
+    # (each is alone in its run); at most _MAX_WAITING_SCANS wait, the rest are "future".
+    from droneshield.tracking.tracker import _MAX_WAITING_SCANS
+
+    site = Site(sensors=(radar(pd=1.0), radar("r2", (500.0, 0.0, 0.0), pd=1.0)))
+    tracker = Tracker(site)
+    tracker.process([Detection(t=0.0, sensor="r1", id="a", az_deg=30.0, el_deg=5.0, range_m=800.0),
+                     Detection(t=0.5, sensor="r2", id="b", az_deg=30.0, el_deg=5.0, range_m=800.0)])
+    n = 2 * _MAX_WAITING_SCANS
+    for k in range(1, n + 1):
+        tracker.process([Detection(t=100.0 * k, sensor="r1" if k % 2 else "r2", id=f"x{k}", az_deg=30.0, el_deg=5.0, range_m=800.0)])
+    assert len(tracker._pending) == _MAX_WAITING_SCANS
+    assert tracker.stats["future"] == n - _MAX_WAITING_SCANS and tracker.stats["clock_jumps"] == 0
+
+
 def test_out_of_sequence_detection_within_lag_gives_the_in_order_estimate():
     site, dets = _two_sensor_stream()
     ref = Tracker(site)
@@ -175,10 +290,14 @@ def test_bad_input_is_counted_per_reason_and_the_rest_processed():
     ]
     tracker.process(bad)
     st = tracker.stats
-    assert (st["nan"], st["unknown_sensor"], st["angle_out_of_range"], st["future"], st["missing_field"], st["duplicate"]) == (2, 1, 1, 1, 1, 2)
-    assert st["accepted"] == 1 and tracker.n_tracks == 1
+    assert (st["nan"], st["unknown_sensor"], st["angle_out_of_range"], st["missing_field"], st["duplicate"]) == (2, 1, 1, 1, 2)
+    # Two lone scans 1e9 s apart do not say which is the stream's time: the earlier runs and
+    # sets a provisional clock; the other waits as its rival.
+    assert st["accepted"] == 2 and tracker.n_tracks == 1 and st["future"] == 0
     for batch in by_time(dets[1:]):
         tracker.process(batch)
+    # The next scan confirms t = 0; the report stamped 1e9 s is then "future".
+    assert st["future"] == 1 and st["accepted"] == len(dets)
     assert len(tracker.tracks("confirmed")) == 1
 
 

@@ -265,7 +265,9 @@ class TrackerConfig:
 
     Scalars: ``lag_s`` out-of-sequence window (s); ``gate_probability`` of the
     chi-square gate; ``max_future_s`` how far ahead of the stream time a
-    detection may be (s); ``scan_tolerance_s`` detections of one sensor closer
+    detection may be (s) when the stream contradicts its clock (a report more
+    than ``lag_s`` ahead waits for the stream to corroborate or contradict it;
+    see ``Tracker._schedule``); ``scan_tolerance_s`` detections of one sensor closer
     than this in time form one scan; ``checkpoint_interval_s`` spacing of the
     rollback checkpoints (s); ``max_unassociated_per_scan`` cap of detections
     of one scan passed to initiation (the rest counted as ``clutter_flood``);

@@ -15,8 +15,13 @@ Usage::
 Processing model
 ----------------
 * Every detection is checked (NaN/inf, unknown sensor, impossible angles,
-  missing fields, too far in the future or older than ``lag_s`` behind the
+  missing fields, sigmas no sensor has, older than ``lag_s`` behind the
   stream time, duplicates); rejects are counted per reason in :attr:`Tracker.stats`.
+* **Stream clock**: a scan more than ``lag_s`` ahead of the stream time waits
+  until later arrivals contradict it (it runs when the stream reaches it, or is
+  ``future`` beyond ``max_future_s``) or corroborate it (the stream time jumps
+  over a silence); an outlier at the head of the stream sets only a provisional
+  clock (:meth:`Tracker._schedule`). ``drain()`` runs what waits at the end.
 * Accepted detections are grouped into *scans* (one sensor, one time within
   ``scan_tolerance_s``) and processed in time order, each at its own time:
   all tracks are predicted to the scan time at once, gated (coarse k-d tree
@@ -80,6 +85,9 @@ REJECT_REASONS = (
 )
 
 _REQUIRED = {"rf": ("az_deg",), "acoustic": ("az_deg",), "radar": ("az_deg", "range_m"), "camera": ("bbox",), "adsb": ()}
+# Scans that may wait for the stream's clock at once (Tracker._schedule); beyond, the
+# earliest-arrived is rejected as "future".
+_MAX_WAITING_SCANS = 256
 # Sensor types whose single report fixes a 3-D point (range or position measured).
 _LOCALISING = ("radar", "adsb")
 _NUMERIC = ("t", "confidence", "az_deg", "el_deg", "range_m", "lat", "lon", "alt_m",
@@ -94,12 +102,14 @@ _SIGMA_BOUNDS = {"sigma_az_deg": (1e-4, 180.0), "sigma_el_deg": (1e-4, 90.0), "s
 
 @dataclass
 class _Scan:
-    """Detections of one sensor at one time (sorted canonically)."""
+    """Detections of one sensor at one time (sorted canonically); ``waited``: it waited for the
+    stream's clock (Tracker._schedule)."""
 
     t: float
     sensor: str
     dets: list[Detection]
     new: bool = True
+    waited: bool = False
 
     @property
     def key(self):
@@ -348,6 +358,14 @@ class Tracker:
         self._next_hold = 0
         self._now = -math.inf  # newest scan time processed
         self._last_key = None
+        # Scans ahead of the stream time by more than lag_s wait here until the stream's clock
+        # is seen to be there (Tracker._schedule): _pending until corroborated or contradicted,
+        # then _held (contradicted, within max_future_s) until the stream time reaches them.
+        self._pending: list[_Scan] = []
+        self._held: list[_Scan] = []
+        self._rivals: list[_Scan] = []  # scans far from a provisional clock (Tracker._start)
+        self._firm = False  # the stream time has been confirmed by a second scan
+        self._provisional = 0  # detections run under a provisional clock
         self._scans: list[_Scan] = []  # scans of the lag window, sorted by key
         self._checkpoints: deque = deque()  # (key, state) taken before processing the scan with that key
         self._last_checkpoint_t = -math.inf
@@ -361,8 +379,10 @@ class Tracker:
              "tracks_started": 0, "tracks_confirmed": 0, "tracks_deleted": 0, "initiation_errors": 0,
              "merged": 0, "rp_merged": 0, "rp_duplicates": 0, "deleted_misses": 0, "deleted_coast": 0, "deleted_score": 0, "deleted_outside": 0,
              "deleted_vague": 0, "deleted_unseen": 0, "dropped_unseen": 0, "gated_not_initiated": 0, "group_velocity_prior": 0,
-             "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "cohort_held": 0, "jittered_innovations": 0, "rejected_births": 0}
+             "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "cohort_held": 0, "jittered_innovations": 0, "rejected_births": 0,
+             "waited_scans": 0, "clock_jumps": 0, "clock_restarts": 0}
         )
+        self._initial_state = self._state()  # what a clock restart goes back to (Tracker._restart)
 
     # ------------------------------------------------------------------ setup
     def _clutter_density(self, s) -> float:
@@ -403,7 +423,11 @@ class Tracker:
         accepted = self._validate(list(detections))
         if not accepted:
             return []
-        scans = self._group(accepted)
+        return self._run(self._schedule(self._group(accepted)))
+
+    def _run(self, scans: list[_Scan]) -> list[TrackState]:
+        if not scans:
+            return []
         emit: list = []
         self._emit = emit
         first = scans[0].key
@@ -437,13 +461,40 @@ class Tracker:
             cols["t"] = np.full(len(sel), float(t_s))
         return self._snapshots(cols, np.arange(len(sel)), None)
 
+    def drain(self) -> list[TrackState]:
+        """End of stream: runs the scans still waiting for the stream's clock (see :meth:`_schedule`)
+        and returns the snapshots they emit. Waiting scans more than ``max_future_s`` ahead of the
+        stream time are rejected as ``future``, and a provisional clock's rivals as ``future`` or
+        ``too_old``; with no stream time yet, the longest run a clock could make runs."""
+        if not self._firm and self._rivals:
+            self._firm_up(self._now)
+        arrived = self._pending + self._held
+        self._pending, self._held = [], []
+        if not arrived:
+            return []
+        waiting = sorted(arrived, key=lambda x: x.key)
+        lag, fut = float(self.config.lag_s), float(self.config.max_future_s)
+        if math.isfinite(self._now):
+            lo, hi = -math.inf, self._now + fut
+        else:  # nothing ran yet (so all pending, in arrival order): the clock of their longest run
+            best = max(self._runs(arrived), key=len)  # the first of equals
+            lo, hi = min(x.t for x in best) - lag, max(x.t for x in best) + fut
+        for x in waiting:
+            if x.t < lo:
+                self._reject_scan(x, "too_old")
+            elif x.t > hi:
+                self._reject_scan(x, "future")
+        return self._run([x for x in waiting if lo <= x.t <= hi])
+
     def flush(self) -> list[TrackState]:
-        """End of stream: frees the rollback buffers and returns the confirmed tracks' last snapshots."""
+        """End of stream: runs the scans still waiting (:meth:`drain`), frees the rollback buffers
+        and returns the drained snapshots followed by the confirmed tracks' last snapshots."""
+        drained = self.drain()
         self._scans.clear()
         self._checkpoints.clear()
         self._seen.clear()
         self._seen_order.clear()
-        return self.tracks("confirmed")
+        return drained + self.tracks("confirmed")
 
     def timing_summary(self) -> dict[str, float]:
         """Per-scan processing time (ms) over the recent ``timing_window`` scans."""
@@ -459,11 +510,6 @@ class Tracker:
 
     def _validate(self, dets: list[Detection]) -> list[Detection]:
         self.stats["detections"] += len(dets)
-        if math.isfinite(self._now):
-            ref = self._now
-        else:
-            ts = [float(d.t) for d in dets if isinstance(d, Detection) and isinstance(d.t, (int, float)) and math.isfinite(d.t)]
-            ref = float(np.median(ts)) if ts else 0.0
         cfg = self.config
         out = []
         for d in dets:
@@ -471,9 +517,9 @@ class Tracker:
             reason = self._check(d)
             if reason is None:
                 t = float(d.t)
-                if t > ref + cfg.max_future_s:
-                    reason = "future"
-                elif t < self._now - cfg.lag_s:
+                # "future" is decided in _schedule: a report ahead of the stream time waits
+                # until the stream's clock is seen to be there or not.
+                if self._firm and t < self._now - cfg.lag_s:
                     reason = "too_old"
             if reason is None:
                 keys = ((d.sensor, "id", _hashable(d.id)),
@@ -623,6 +669,188 @@ class Tracker:
                 return self._scans[i]
             i += 1
         return None
+
+    # ------------------------------------------------------------------ stream time
+    def _schedule(self, scans: list[_Scan]) -> list[_Scan]:
+        """The scans to run now, in key order; the others wait.
+
+        The stream time is the newest scan time processed. A scan more than ``lag_s`` ahead of
+        it would move it that far at once, and everything other sensors report for the time in
+        between would then be ``too_old``: one report with a clock error of +20 s would lose
+        20 s of every other sensor's data. So such a scan waits (``_pending``) until the stream
+        shows where its clock is:
+
+        * *contradicted*: another scan arrives within ``lag_s`` of the stream time (the stream
+          goes on where it was). The waiting scans are kept (``_held``) and run when the stream
+          time comes within ``lag_s`` of them, or are rejected as ``future`` if they lie more
+          than ``max_future_s`` ahead;
+        * *corroborated*: the scans that arrived since, none of them at the old time, make a run
+          a clock could make (each within ``[previous - lag_s, previous + max_future_s]`` of
+          the one before) of two scans, from two sensors where two or more sensors reported in
+          the last ``max_future_s`` (else from any), or of four scans of one sensor. The stream
+          time jumps to them (``clock_jumps``): a silence of any length (a quiet site, a gap in
+          a recording) is followed, not cut off.
+
+        The start (:meth:`_start`): a first batch of one scan runs at once, but the clock it
+        sets is *provisional* until a scan within ``lag_s`` of it (or a corroborated jump)
+        confirms it. Until then scans more than ``lag_s`` behind it or ``max_future_s`` ahead
+        are kept as rivals (``_rivals``); if they corroborate a clock first, the provisional
+        scans are discarded (counted ``future`` or ``too_old``), the tracker goes back to its
+        initial state and starts again from the rivals (``clock_restarts``). One report
+        stamped 1e9 s, or -1e9 s, at the head of a stream does not set the clock.
+
+        On a stream whose scans are never more than ``lag_s`` apart nothing waits and the
+        processing is unchanged.
+        """
+        lag, fut = float(self.config.lag_s), float(self.config.max_future_s)
+        now = self._now
+        if not math.isfinite(now):
+            return self._start(scans)
+        if not self._firm:
+            far = [x for x in scans if x.t < now - lag or x.t > now + fut]
+            if far:
+                scans = [x for x in scans if not any(x is y for y in far)]
+                for x in far:
+                    self._wait(self._rivals, x)
+                if not scans:
+                    return self._restart() if self._first_run(self._rivals, 0) is not None else []
+        normal = [x for x in scans if x.t <= now + lag]
+        for x in scans:
+            if x.t > now + lag:
+                self._wait(self._pending, x)
+        if normal:
+            run = normal
+            ref = max(now, max(x.t for x in normal))
+        else:
+            span = self._corroborated()
+            if span is None:
+                return []
+            lo, hi = span[0] - lag, span[1]
+            run = [x for x in self._pending if lo <= x.t <= hi]
+            self._pending = [x for x in self._pending if not lo <= x.t <= hi]
+            self.stats["clock_jumps"] += 1
+            ref = hi
+        if not self._firm:
+            self._firm_up(ref)
+        # What still waits has been contradicted by the scans that run now.
+        self._settle(self._pending, ref)
+        self._pending = []
+        due_t = max(x.t for x in run) + lag
+        due = [x for x in self._held if x.t <= due_t]
+        if due:
+            self._held = [x for x in self._held if x.t > due_t]
+            run = run + due
+        self.stats["waited_scans"] += sum(1 for x in run if x.waited)
+        return sorted(run, key=lambda x: x.key)
+
+    def _settle(self, waiting: list[_Scan], ref: float):
+        """Waiting scans contradicted by a stream time ``ref``: rejected as too old, held, or future."""
+        lag, fut = float(self.config.lag_s), float(self.config.max_future_s)
+        for x in waiting:
+            if x.t < ref - lag:
+                self._reject_scan(x, "too_old")
+            elif x.t <= ref + fut:
+                self._wait(self._held, x)
+            else:
+                self._reject_scan(x, "future")
+
+    def _start(self, scans: list[_Scan]) -> list[_Scan]:
+        """The first scans of the stream: the earliest run of two or more (by time) runs and sets a
+        firm clock; a lone scan runs and sets a provisional one. The others wait or are rejected."""
+        by_t = sorted(scans, key=lambda x: x.key)
+        runs = self._runs(by_t)
+        best = next((r for r in runs if len(r) >= 2), runs[0])
+        self._firm = len(best) >= 2
+        lo, hi = best[0].t, best[-1].t
+        for x in by_t:
+            if x.t < lo:
+                if self._firm:
+                    self._reject_scan(x, "too_old")
+                else:
+                    self._wait(self._rivals, x)
+            elif x.t > hi:
+                self._wait(self._rivals if not self._firm else self._pending, x)
+        if self._firm:
+            self._settle(self._pending, hi)
+            self._pending = []
+        else:
+            self._provisional += sum(len(x.dets) for x in best)
+        return best
+
+    def _firm_up(self, ref: float):
+        """The provisional clock is confirmed: its rivals are rejected as too old or future."""
+        lag = float(self.config.lag_s)
+        for x in self._rivals:
+            self._reject_scan(x, "too_old" if x.t < ref - lag else "future")
+        self._rivals = []
+        self._firm = True
+        self._provisional = 0
+
+    def _restart(self) -> list[_Scan]:
+        """The rivals corroborated a clock before the provisional one was confirmed: the scans run
+        so far are discarded and the stream starts again from the rivals."""
+        (lo, _hi) = self._first_run(self._rivals, 0)
+        self.stats["future" if self._now > lo else "too_old"] += self._provisional
+        self.stats["accepted"] -= self._provisional
+        self.stats["clock_restarts"] += 1
+        again = self._rivals + self._pending + self._held
+        self._rivals, self._pending, self._held = [], [], []
+        self._restore(self._initial_state)
+        self._scans.clear()
+        self._checkpoints.clear()
+        self._last_checkpoint_t = -math.inf
+        self._provisional = 0
+        for x in again:
+            x.new = True
+        return self._start(again)
+
+    def _wait(self, where: list[_Scan], x: _Scan):
+        """Put scan ``x`` in a waiting list, merged with a scan of the same sensor and time there."""
+        tol = float(self.config.scan_tolerance_s)
+        x.waited = True
+        for w in where:
+            if w.sensor == x.sensor and abs(w.t - x.t) <= tol and w is not x:
+                w.dets.extend(d for d in x.dets if d not in w.dets)
+                w.dets.sort(key=lambda d: (str(d.id), float(d.t)))
+                return
+        if not any(w is x for w in where):
+            where.append(x)
+        if len(where) > _MAX_WAITING_SCANS:  # bounded: the earliest-arrived goes first
+            self._reject_scan(where.pop(0), "future")
+
+    def _runs(self, waiting: list[_Scan]) -> list[list[_Scan]]:
+        """``waiting`` (arrival order) cut into runs a clock could make: each scan within
+        ``[previous - lag_s, previous + max_future_s]`` of the one that arrived before it."""
+        lag, fut = float(self.config.lag_s), float(self.config.max_future_s)
+        runs: list[list[_Scan]] = []
+        for x in waiting:
+            if runs and runs[-1][-1].t - lag <= x.t <= runs[-1][-1].t + fut:
+                runs[-1].append(x)
+            else:
+                runs.append([x])
+        return runs
+
+    def _corroborated(self) -> tuple[float, float] | None:
+        """Oldest and newest time of the first run of pending scans that corroborates a clock."""
+        if math.isfinite(self._now):
+            n_active = int(np.count_nonzero(self._last_scan_t >= self._now - float(self.config.max_future_s)))
+        else:
+            n_active = 0
+        return self._first_run(self._pending, n_active)
+
+    def _first_run(self, waiting: list[_Scan], n_active: int) -> tuple[float, float] | None:
+        """Oldest and newest time of the first run of ``waiting`` (arrival order) that corroborates
+        a clock (else None): two scans, from min(2, ``n_active``) sensors, or four scans."""
+        if len(waiting) < 2:
+            return None
+        for run in self._runs(waiting):
+            if len(run) >= 2 and (len({x.sensor for x in run}) >= min(2, n_active) or len(run) >= 4):
+                return min(x.t for x in run), max(x.t for x in run)
+        return None
+
+    def _reject_scan(self, x: _Scan, reason: str):
+        self.stats[reason] += len(x.dets)
+        self.stats["accepted"] -= len(x.dets)
 
     def _insert_scan(self, s: _Scan):
         if any(x is s for x in self._scans):
@@ -2381,6 +2609,7 @@ def track_file(site: Site, detections: Iterable[Detection], config: Any = None, 
         last_t = t if t is not None else last_t
     if batch:
         out.extend(tracker.process(batch))
+    out.extend(tracker.drain())
     tracker.flush()
     track_file.last_tracker = tracker
     return out

@@ -87,6 +87,13 @@ def run(args: argparse.Namespace) -> int:
             for snap in tracker.process(batch):
                 dst.write(dump_line(formats.track_to_dict(snap)) + "\n")
                 stats["written"] += 1
+        # End of stream: the scans still waiting for the stream's clock run now.
+        if args.smooth:
+            kept_rows.extend(tracker.drain())
+        else:
+            for snap in tracker.drain():
+                dst.write(dump_line(formats.track_to_dict(snap)) + "\n")
+                stats["written"] += 1
         tracker.flush()
         if args.smooth:
             from .smooth import smooth_rows
@@ -106,6 +113,9 @@ def run(args: argparse.Namespace) -> int:
             "detections": tracker.stats["detections"],
             "rejected": rejected,
             "out_of_sequence": tracker.stats["out_of_sequence"],
+            # the stream clock (Tracker._schedule): scans that waited for it, its jumps over
+            # silences, and restarts from a provisional clock set by an outlier at the head
+            "stream_clock": {k: tracker.stats[k] for k in ("waited_scans", "clock_jumps", "clock_restarts")},
             "tracks_confirmed": tracker.stats["tracks_confirmed"],
             "snapshots_written": stats["written"],
             **({"smoothing": stats["smoothing"]} if "smoothing" in stats else {}),
