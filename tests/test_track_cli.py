@@ -117,3 +117,27 @@ def test_track_cli_follows_a_silence_and_ignores_an_outlier_clock_at_the_head(tm
     assert summary["stream_clock"]["clock_restarts"] == 1 and summary["stream_clock"]["clock_jumps"] == 1
     tracks = formats.read_tracks(str(out_path)).records
     assert any(r.t < 6.0 for r in tracks) and any(r.t > 66.0 and r.status == "confirmed" for r in tracks)
+
+
+def test_track_cli_notes_unused_late_detections_and_sort_tracks_a_file_not_in_time_order(tmp_path, capsys):
+    site = Site(sensors=(radar("r1", pd=1.0), radar("r2", (600.0, 0.0, 0.0), pd=1.0)))
+    site_path = tmp_path / "site.json"
+    formats.write_site(str(site_path), site)
+    dets = simulate(site, [((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 12.0, seed=1)
+    by_sensor = sorted(dets, key=lambda d: (d.sensor, d.t))  # a recording written sensor by sensor
+    det_path = tmp_path / "d.jsonl"
+    formats.write_detections(str(det_path), by_sensor)
+    outs = {}
+    for flag in ([], ["--sort"]):
+        out_path = tmp_path / f"t{len(flag)}.jsonl"
+        rc = main(["track", "--site", str(site_path), "--detections", str(det_path), "--out", str(out_path), *flag])
+        err = capsys.readouterr().err
+        assert rc == 0
+        summary = json.loads(next(ln for ln in err.splitlines() if ln.startswith("droneshield track: {")).split(": ", 1)[1])
+        outs[bool(flag)] = (summary, err, formats.read_tracks(str(out_path)).records)
+    summary, err, _ = outs[False]
+    late = summary["rejected"]["too_old"]
+    assert late > 0 and f"note: {late} detections lay more than lag_s (2 s) behind" in err and "--sort" in err
+    summary, err, rows = outs[True]
+    assert summary["rejected"] == {} and "note:" not in err
+    assert {s for r in rows for s in r.sensors} == {"r1", "r2"}

@@ -12,7 +12,9 @@ a ``deleted`` record when a confirmed track ends.
 
 stderr: each bad input line (file:line: field: message, from the formats
 reader), then one summary line with the tracker's rejections per reason and
-the per-scan timing. Exit code 1 if any input line was bad, else 0.
+the per-scan timing, and a note if detections were ``too_old`` to use (a file
+not in time order: ``--sort`` reads it whole and tracks it in time order).
+Exit code 1 if any input line was bad, else 0.
 """
 from __future__ import annotations
 
@@ -34,11 +36,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="tracks.jsonl to write ('-' = stdout)")
     parser.add_argument("--config", default=None, help="tracker config, YAML or JSON (see docs/tracker.md)")
     parser.add_argument("--quiet", action="store_true", help="do not print the summary line on stderr")
+    parser.add_argument("--sort", action="store_true",
+                        help="read the whole file and track its detections in time order (a recording not "
+                             "sorted by time, e.g. by sensor; holds the detections in memory)")
     parser.add_argument("--smooth", action="store_true",
                         help="write factor-graph smoothed tracks instead (see `droneshield smooth`; holds the run in memory)")
     from .smooth import add_smoothing_options
 
     add_smoothing_options(parser)
+
+
+def _time_ordered(items):
+    """The reader's issues as they come, then its detections sorted by time (stable: file order
+    within one time); non-numeric times sort first, for the tracker to reject."""
+    dets = []
+    for item in items:
+        if hasattr(item, "sensor"):
+            dets.append(item)
+        else:
+            yield item
+    yield from sorted(dets, key=lambda d: d.t if isinstance(d.t, float) else float("-inf"))
 
 
 def _batches(items, stats):
@@ -78,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
         src = stdin_text() if args.detections == "-" else stack.enter_context(open_text_file(args.detections))
         dst = sys.stdout if args.out == "-" else stack.enter_context(open(args.out, "w", encoding="utf-8"))
         items = formats.iter_detections(src, source=source, site=site)
+        if args.sort:
+            items = _time_ordered(items)
         kept_rows, kept_dets = [], []
         for batch in _batches(items, stats):
             if args.smooth:
@@ -122,4 +141,9 @@ def run(args: argparse.Namespace) -> int:
             "scan_timing": tracker.timing_summary(),
         }
         print("droneshield track: " + json.dumps(summary, sort_keys=True), file=sys.stderr)
+    late = tracker.stats["too_old"]
+    if late:
+        hint = "" if args.sort else "; if the file is not in time order, run with --sort"
+        print(f"droneshield track: note: {late} detections lay more than lag_s ({tracker.config.lag_s:g} s) behind "
+              f"the stream time and were not used{hint}", file=sys.stderr)
     return 1 if stats["bad_lines"] else 0
