@@ -408,6 +408,8 @@ def test_config_file_and_unknown_keys(tmp_path):
     assert t.config.lag_s == 1.5 and t.config.confirm["m"] == 2 and t.config.delete["max_misses"] == 6
     with pytest.raises(ValueError, match="unknown keys"):
         TrackerConfig.from_dict({"lagg_s": 1})
+    with pytest.raises(ValueError, match="max_future_s must be >= lag_s"):
+        TrackerConfig(lag_s=5.0, max_future_s=3.0)
 
 
 def test_adsb_reports_with_lat_lon_are_placed_about_the_site_origin():

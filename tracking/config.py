@@ -360,6 +360,10 @@ class TrackerConfig:
             problems.append(f"gate_probability must be in (0, 1), got {self.gate_probability!r}")
         if float(self.lag_s) < 0.0:
             problems.append(f"lag_s must be >= 0, got {self.lag_s!r}")
+        if not float(self.max_future_s) >= max(float(self.lag_s), 1.0):
+            # the stream clock's runs step at most max_future_s between arrivals (Tracker._runs):
+            # below a sensor's scan period a stream resuming after a silence would never corroborate
+            problems.append(f"max_future_s must be >= lag_s and >= 1 s, got {self.max_future_s!r}")
         if float(self.checkpoint_interval_s) <= 0.0:
             problems.append(f"checkpoint_interval_s must be > 0, got {self.checkpoint_interval_s!r}")
         c = self.confirm
