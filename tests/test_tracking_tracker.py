@@ -239,6 +239,46 @@ def test_out_of_sequence_detection_within_lag_gives_the_in_order_estimate():
         np.testing.assert_allclose(s.covariance_array, u.covariance_array, rtol=0, atol=1e-9)
 
 
+def test_a_scan_arriving_late_in_the_streams_first_lag_is_used_like_any_other():
+    # The stream's first scan runs at 0.5 s; r1's scan of t = 0 arrives after it. There was no
+    # checkpoint before the first scan run, and the late scan was accepted but never run.
+    site, dets = _two_sensor_stream()
+    ref = Tracker(site)
+    for batch in by_time(dets):
+        ref.process(batch)
+    first = [d for d in dets if d.t == dets[0].t]
+    rest = by_time([d for d in dets if d.t != dets[0].t])
+    late = Tracker(site)
+    late.process(rest[0])
+    late.process(first + rest[1])
+    for batch in rest[2:]:
+        late.process(batch)
+    assert late.stats["out_of_sequence"] == len({d.sensor for d in first}) and late.stats["too_old"] == 0
+    a, b = ref.tracks("all"), late.tracks("all")
+    assert [s.track for s in a] == [s.track for s in b]
+    for s, u in zip(a, b):
+        np.testing.assert_allclose(s.state, u.state, rtol=0, atol=1e-9)
+
+
+def test_random_arrival_order_within_the_lag_gives_the_in_order_tracks():
+    import random
+
+    site, dets = _two_sensor_stream(seed=5)
+    ref = Tracker(site)
+    for batch in by_time(dets):
+        ref.process(batch)
+    rng = random.Random(1)
+    arrival = sorted(dets, key=lambda d: d.t + rng.uniform(0.0, 1.5))  # each up to 1.5 s late
+    shuffled = Tracker(site)
+    for k in range(0, len(arrival), 3):
+        shuffled.process(arrival[k:k + 3])  # scans split across batches, too
+    assert shuffled.stats["replays"] > 0 and shuffled.stats["too_old"] == 0
+    a, b = ref.tracks("all"), shuffled.tracks("all")
+    assert [s.track for s in a] == [s.track for s in b]
+    for s, u in zip(a, b):
+        np.testing.assert_allclose(s.state, u.state, rtol=0, atol=1e-9)
+
+
 def test_detection_older_than_the_lag_is_counted_not_used():
     site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 10.0)
     tracker = Tracker(site, lag_s=2.0)

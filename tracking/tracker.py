@@ -383,6 +383,9 @@ class Tracker:
              "waited_scans": 0, "clock_jumps": 0, "clock_restarts": 0}
         )
         self._initial_state = self._state()  # what a clock restart goes back to (Tracker._restart)
+        # The empty start is the first checkpoint: a scan arriving late in the stream's first
+        # lag_s, older than the first scan run, replays from it (without it, it was never run).
+        self._checkpoints.append(((-math.inf, ""), self._initial_state))
 
     # ------------------------------------------------------------------ setup
     def _clutter_density(self, s) -> float:
@@ -798,6 +801,7 @@ class Tracker:
         self._restore(self._initial_state)
         self._scans.clear()
         self._checkpoints.clear()
+        self._checkpoints.append(((-math.inf, ""), self._initial_state))
         self._last_checkpoint_t = -math.inf
         self._provisional = 0
         for x in again:
@@ -884,7 +888,7 @@ class Tracker:
             if key <= first_key:
                 cp = (key, st)
                 break
-        if cp is None:  # cannot happen while too_old is enforced; be safe
+        if cp is None:  # cannot happen: the empty start is a checkpoint until one lies behind the lag; be safe
             cp = self._checkpoints[0] if self._checkpoints else None
         self.stats["replays"] += 1
         if cp is None:
