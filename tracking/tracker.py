@@ -738,7 +738,7 @@ class Tracker:
         # What still waits has been contradicted by the scans that run now.
         self._settle(self._pending, ref)
         self._pending = []
-        due_t = max(x.t for x in run) + lag
+        due_t = max(now, max(x.t for x in run)) + lag
         due = [x for x in self._held if x.t <= due_t]
         if due:
             self._held = [x for x in self._held if x.t > due_t]
