@@ -173,6 +173,21 @@ def test_a_persistently_wrong_sensor_clock_does_not_move_the_stream():
     assert all(x.t >= 18.0 for x in tracker._held)
 
 
+def test_a_batch_spanning_many_seconds_runs_whole_in_its_own_call():
+    # Its scans carry the clock forward one after another: none waits for the next call.
+    site, dets = _two_sensor_stream()
+    ref = Tracker(site)
+    ref_rows = _feed(ref, by_time(dets))
+    tracker = Tracker(site)
+    rows = []
+    for t0 in np.arange(0.0, 20.0, 5.0):
+        got = tracker.process([d for d in dets if t0 <= d.t < t0 + 5.0])
+        assert got and all(t0 <= s.t < t0 + 5.0 for s in got if s.status == "confirmed")
+        rows += [(x.track, x.t, x.status, tuple(x.position)) for x in got]
+    assert tracker.stats["waited_scans"] == 0 and tracker.drain() == []
+    assert sorted(rows) == sorted(ref_rows)
+
+
 @pytest.mark.parametrize("head_t", [1e9, -1e9, 30.0])
 def test_one_report_at_the_head_of_a_stream_does_not_set_its_clock(head_t):
     site, dets = _two_sensor_stream()

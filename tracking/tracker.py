@@ -681,7 +681,8 @@ class Tracker:
         it would move it that far at once, and everything other sensors report for the time in
         between would then be ``too_old``: one report with a clock error of +20 s would lose
         20 s of every other sensor's data. So such a scan waits (``_pending``) until the stream
-        shows where its clock is:
+        shows where its clock is (a batch's own scans carry the clock forward: one within
+        ``lag_s`` of the stream time, or of a scan of the batch taken so, is in time):
 
         * *contradicted*: another scan arrives within ``lag_s`` of the stream time (the stream
           goes on where it was). The waiting scans are kept (``_held``) and run when the stream
@@ -717,9 +718,15 @@ class Tracker:
                     self._wait(self._rivals, x)
                 if not scans:
                     return self._restart() if self._first_run(self._rivals, 0) is not None else []
-        normal = [x for x in scans if x.t <= now + lag]
-        for x in scans:
-            if x.t > now + lag:
+        # A batch's own scans carry the clock forward: one within lag_s of the stream time, or of
+        # a scan of the batch taken so, is in time (a batch may span any time; a lone scan far
+        # ahead of the rest is not).
+        normal, frontier = [], now
+        for x in sorted(scans, key=lambda x: x.key):
+            if x.t <= frontier + lag:
+                normal.append(x)
+                frontier = max(frontier, x.t)
+            else:
                 self._wait(self._pending, x)
         if normal:
             run = normal
