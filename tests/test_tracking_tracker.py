@@ -288,6 +288,9 @@ def test_random_arrival_order_within_the_lag_gives_the_in_order_tracks():
     for k in range(0, len(arrival), 3):
         shuffled.process(arrival[k:k + 3])  # scans split across batches, too
     assert shuffled.stats["replays"] > 0 and shuffled.stats["too_old"] == 0
+    # What processing did is counted once per scan, however often it was replayed.
+    for k in ("scans", "tracks_started", "tracks_confirmed", "tracks_deleted"):
+        assert shuffled.stats[k] == ref.stats[k], k
     a, b = ref.tracks("all"), shuffled.tracks("all")
     assert [s.track for s in a] == [s.track for s in b]
     for s, u in zip(a, b):

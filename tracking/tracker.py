@@ -382,6 +382,12 @@ class Tracker:
              "formation_updates": 0, "cohort_velocity": 0, "cohort_ambiguous": 0, "cohort_held": 0, "jittered_innovations": 0, "rejected_births": 0,
              "waited_scans": 0, "clock_jumps": 0, "clock_restarts": 0}
         )
+        # Counts of what processing scans did (tracks started, confirmed, deleted, ...) roll back
+        # with the state on a replay, so that they count each scan once; counts of arrivals,
+        # rejections at the door and replays themselves do not.
+        meta = (set(REJECT_REASONS) - {"clutter_flood"}) | {"detections", "accepted", "out_of_sequence", "replays",
+                                                             "replayed_scans", "waited_scans", "clock_jumps", "clock_restarts"}
+        self._event_stats = tuple(k for k in self.stats if k not in meta)
         self._initial_state = self._state()  # what a clock restart goes back to (Tracker._restart)
         # The empty start is the first checkpoint: a scan arriving late in the stream's first
         # lag_s, older than the first scan run, replays from it (without it, it was never run).
@@ -874,10 +880,12 @@ class Tracker:
         init = self.initiator
         init_state = init.snapshot() if hasattr(init, "snapshot") else copy.deepcopy(init)
         return ({k: v.copy() for k, v in self._cols.items()}, self._next_id, init_state, self._now, self._last_key,
-                self._last_scan_t.copy(), dict(self._holds), self._next_hold)
+                self._last_scan_t.copy(), dict(self._holds), self._next_hold,
+                {k: self.stats[k] for k in self._event_stats})
 
     def _restore(self, st):
-        cols, self._next_id, init_state, self._now, self._last_key, last_scan, holds, self._next_hold = st
+        cols, self._next_id, init_state, self._now, self._last_key, last_scan, holds, self._next_hold, events = st
+        self.stats.update(events)
         self._last_scan_t = last_scan.copy()
         self._holds = dict(holds)
         self._cols = {k: v.copy() for k, v in cols.items()}
