@@ -396,6 +396,25 @@ def test_a_camera_box_centred_far_off_the_image_is_no_direction_and_is_rejected(
     assert tracker.stats["angle_out_of_range"] == 1 and tracker.stats["accepted"] == 2
 
 
+def test_process_takes_a_single_detection_or_detections_jsonl_dicts():
+    from droneshield.core import formats
+
+    site, dets = _radar_run([((500.0, 300.0, 100.0), (5.0, 0.0, 0.0))], 6.0)
+    ref = Tracker(site)
+    ref_rows = [r for d in dets for r in ref.process(d)]  # one Detection at a time, not in a list
+    as_dicts = Tracker(site)
+    rows = []
+    for d in dets:
+        obj = formats.detection_to_dict(d)
+        rows += as_dicts.process([obj, {"t": d.t, "sensor": "r1", "az_deg": "north"}])  # a bad one beside it
+    assert [(r.track, r.t, r.position) for r in rows] == [(r.track, r.t, r.position) for r in ref_rows] and ref_rows
+    assert as_dicts.stats["invalid"] == len(dets) and as_dicts.stats["accepted"] == len(dets)
+    # Dicts without an id get distinct running numbers, not all 0 (which would be duplicates).
+    no_id = Tracker(site)
+    no_id.process([{k: v for k, v in formats.detection_to_dict(d).items() if k != "id"} for d in dets[:3]])
+    assert no_id.stats["duplicate"] == 0 and no_id.stats["accepted"] == 3
+
+
 def test_silent_sensor_loses_no_confirmed_track():
     site, dets = _two_sensor_stream(seed=3)
     dets = [d for d in dets if not (d.sensor == "r1" and d.t >= 8.0)]  # r1 goes silent at t=8

@@ -426,9 +426,16 @@ class Tracker:
         """Live (tentative + confirmed) tracks held."""
         return len(self._cols["id"])
 
-    def process(self, detections: Iterable[Detection]) -> list[TrackState]:
+    def process(self, detections: Iterable[Detection] | Detection | dict) -> list[TrackState]:
         """Process one batch of detections (any order); returns snapshots of confirmed
-        tracks updated by it (and a ``deleted`` record for each confirmed track deleted)."""
+        tracks updated by it (and a ``deleted`` record for each confirmed track deleted).
+
+        ``detections``: :class:`Detection` objects, or dicts in the ``detections.jsonl``
+        form (checked by the formats reader; one with a problem is counted ``invalid``;
+        one without an ``id`` gets its running number among the tracker's detections); a
+        single detection or dict is a batch of one."""
+        if isinstance(detections, (Detection, dict)):
+            detections = [detections]
         accepted = self._validate(list(detections))
         if not accepted:
             return []
@@ -521,7 +528,10 @@ class Tracker:
         self.stats["detections"] += len(dets)
         cfg = self.config
         out = []
-        for d in dets:
+        first = self.stats["detections"] - len(dets)
+        for k, d in enumerate(dets):
+            if isinstance(d, dict):
+                d = self._from_dict(d, first + k)
             d = self._with_enu_position(d)
             reason = self._check(d)
             if reason is None:
@@ -549,6 +559,15 @@ class Tracker:
             out.append(d)
         self.stats["accepted"] += len(out)
         return out
+
+    def _from_dict(self, d: dict, n: int):
+        """A detection from its ``detections.jsonl`` object, or the dict itself (then ``invalid``)."""
+        from droneshield.core.formats import FormatError, detection_from_dict
+
+        try:
+            return detection_from_dict(d, default_id=n, site=self.site, source="<process>", line=n + 1)
+        except (FormatError, TypeError, ValueError):
+            return d
 
     def _with_enu_position(self, d):
         """ADS-B reports given as lat/lon/alt get their ENU position about the site origin."""
