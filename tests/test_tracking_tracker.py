@@ -188,6 +188,20 @@ def test_a_batch_spanning_many_seconds_runs_whole_in_its_own_call():
     assert sorted(rows) == sorted(ref_rows)
 
 
+def test_one_batch_holding_a_whole_recording_with_silences_is_tracked_whole():
+    # An integrator hands over a recording in one call: 0-10 s, a 60 s silence, 10-20 s
+    # shifted to 70-80 s, another 60 s silence, and a last stretch. Its parts arrive, for the
+    # stream clock, one after another: none is contradicted by the part before it.
+    site, dets = _two_sensor_stream()
+    parts = [d for d in dets if d.t < 8.0] + [_shifted(d, 60.0, "b") for d in dets if 8.0 <= d.t < 14.0] \
+        + [_shifted(d, 120.0, "c") for d in dets if d.t >= 14.0]
+    tracker = Tracker(site)
+    rows = tracker.process(parts)
+    st = tracker.stats
+    assert st["accepted"] == len(dets) and st["future"] == st["too_old"] == 0 and st["clock_jumps"] == 2
+    assert {round(r.t // 60) for r in rows if r.status == "confirmed"} == {0, 1, 2}
+
+
 @pytest.mark.parametrize("head_t", [1e9, -1e9, 30.0])
 def test_one_report_at_the_head_of_a_stream_does_not_set_its_clock(head_t):
     site, dets = _two_sensor_stream()

@@ -439,7 +439,23 @@ class Tracker:
         accepted = self._validate(list(detections))
         if not accepted:
             return []
-        return self._run(self._schedule(self._group(accepted)))
+        # A batch spanning a silence longer than lag_s arrives, for the stream clock, as its
+        # parts in time order: the part after the silence is a new arrival, not a contradiction.
+        out: list[TrackState] = []
+        for part in self._parts(self._group(accepted)):
+            out += self._run(self._schedule(part))
+        return out
+
+    def _parts(self, scans: list[_Scan]) -> list[list[_Scan]]:
+        """``scans`` in time order, cut where consecutive scans are more than ``lag_s`` apart."""
+        lag = float(self.config.lag_s)
+        parts: list[list[_Scan]] = []
+        for x in sorted(scans, key=lambda x: x.key):
+            if parts and x.t - parts[-1][-1].t <= lag:
+                parts[-1].append(x)
+            else:
+                parts.append([x])
+        return parts
 
     def _run(self, scans: list[_Scan]) -> list[TrackState]:
         if not scans:
@@ -707,7 +723,8 @@ class Tracker:
         between would then be ``too_old``: one report with a clock error of +20 s would lose
         20 s of every other sensor's data. So such a scan waits (``_pending``) until the stream
         shows where its clock is (a batch's own scans carry the clock forward: one within
-        ``lag_s`` of the stream time, or of a scan of the batch taken so, is in time):
+        ``lag_s`` of the stream time, or of a scan of the batch taken so, is in time; a batch
+        spanning a silence over ``lag_s`` comes here as its parts in time order, :meth:`_parts`):
 
         * *contradicted*: another scan arrives within ``lag_s`` of the stream time (the stream
           goes on where it was). The waiting scans are kept (``_held``) and run when the stream
