@@ -760,15 +760,13 @@ class Tracker:
                     self._wait(self._rivals, x)
                 if not scans:
                     return self._restart() if self._first_run(self._rivals, 0) is not None else []
-        # A batch's own scans carry the clock forward: one within lag_s of the stream time, or of
-        # a scan of the batch taken so, is in time (a batch may span any time; a lone scan far
-        # ahead of the rest is not).
-        normal, frontier = [], now
-        for x in sorted(scans, key=lambda x: x.key):
-            if x.t <= frontier + lag:
-                normal.append(x)
-                frontier = max(frontier, x.t)
-            else:
+        # ``scans`` is one part of a batch (_parts: no two consecutive more than lag_s apart), so
+        # its own scans carry the clock forward: all are in time if its first is.
+        if min(x.t for x in scans) <= now + lag:
+            normal = scans
+        else:
+            normal = []
+            for x in scans:
                 self._wait(self._pending, x)
         if normal:
             run = normal
