@@ -188,6 +188,30 @@ def test_acoustic_delay_solves_the_emission_time_equation():
     np.testing.assert_allclose(model.h(x0), AzElModel(SENSORS, 1, 1).h(x0), atol=1e-12)
 
 
+def test_acoustic_delay_stays_bounded_for_a_supersonic_sigma_point():
+    # A UKF sigma point of a wide velocity covariance can be supersonic, nearly perpendicular
+    # to its line of sight: the emission-time root ran to 1e150 s there, and the DOA's
+    # spherical terms overflowed. Speeds above Mach 0.9 are scaled to it for the delay.
+    import warnings
+
+    model = AcousticAzElModel([0, 0, 0], 1.0, 1.0, 343.0)
+    d = np.array([1000.0, 0.0, 50.0])
+    rows = [np.r_[d, 1e-300, 5000.0, 0.0], np.r_[d, -1e-12, 400.0, 0.0], np.r_[d, 343.0, 0.0, 0.0],
+            np.r_[d, 1e4, 1e4, -1e4]]
+    x = np.array(rows)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tau = model.delay_s(x)
+        z, J = model.h(x), model.jacobian(x)
+    assert np.all(np.isfinite(tau)) and np.all(tau > 0)
+    assert np.all(tau <= np.linalg.norm(d) / (0.1 * 343.0) * (1 + 1e-12))
+    assert np.all(np.isfinite(z)) and np.all(np.isfinite(J))
+    # Below Mach 0.9 nothing changes: the emission point is c * tau from the sensor.
+    slow = np.array([np.r_[d, 300.0, 10.0, -5.0]])
+    np.testing.assert_allclose(np.linalg.norm(model.emission_offset_m(slow), axis=1), 343.0 * model.delay_s(slow),
+                               rtol=1e-12)
+
+
 def test_acoustic_doa_lags_behind_a_crossing_target_by_the_delay():
     # A target 686 m north moving east at 30 m/s: sound takes ~2 s, so the DOA
     # points at where it was ~60 m ago.

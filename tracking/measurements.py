@@ -315,6 +315,12 @@ class AzRangeModel(_SphericalModel):
         super().__init__(sensor_pos_m, sigma_az_deg=sigma_az_deg, sigma_range_m=sigma_range_m)
 
 
+# Speed (fraction of the speed of sound) above which acoustic_delay_s scales a state's
+# velocity down: the emission-time equation has no bounded root for a source near or above
+# Mach 1, which only the sigma points of a wide velocity covariance reach.
+MAX_ACOUSTIC_SOURCE_MACH = 0.9
+
+
 def acoustic_delay_s(x: np.ndarray, sensor_pos_m: np.ndarray, speed_of_sound_mps) -> np.ndarray:
     r"""Propagation delay :math:`\tau` (s) of sound received at the state's time.
 
@@ -329,11 +335,22 @@ def acoustic_delay_s(x: np.ndarray, sensor_pos_m: np.ndarray, speed_of_sound_mps
 
     (the positive root in the cancellation-free form; :math:`a = v\cdot v - c^2`,
     :math:`b = -2 d\cdot v`).
+
+    A source at or above the speed of sound has no such root outside its Mach cone, and
+    near :math:`d \perp v` the root runs to infinity; no drone flies so, but the sigma
+    points of a wide velocity covariance do. Speeds above ``MAX_ACOUSTIC_SOURCE_MACH``
+    (0.9) are scaled down to it for the delay, which bounds :math:`\tau` by
+    :math:`|d| / (0.1 c)`; states below it are untouched.
     """
     x = np.asarray(x, dtype=float)
     d = x[..., 0:3] - sensor_pos_m
     v = x[..., 3:6]
     c = np.asarray(speed_of_sound_mps, dtype=float)
+    vv = np.sum(v * v, -1)
+    v_max2 = (MAX_ACOUSTIC_SOURCE_MACH * c) ** 2
+    fast = vv > v_max2
+    if np.any(fast):
+        v = v * np.where(fast, np.sqrt(v_max2 / np.where(fast, vv, 1.0)), 1.0)[..., None]
     a = np.sum(v * v, -1) - c * c
     b = -2.0 * np.sum(d * v, -1)
     dd = np.sum(d * d, -1)
