@@ -40,9 +40,10 @@ For each seed of the simulator's ``passive-only`` scenario:
   not the floor): the first time after the entry at which the largest axis
   of the drone's horizontal posterior CRLB is within the horizontal sigma a
   confirmed track must have (``confirm.max_position_sigma_m``, else
-  ``delete.max_position_sigma_m``, 80 m), and the latency counted from
+  ``delete.max_position_sigma_m``, 120 m), and the latency counted from
   there. A drone that enters coverage 2 km out, seen by the RF azimuths
-  alone, is not localisable to 80 m for its first 15-20 s by any estimator;
+  alone, is not localisable to 80 m (the bound before 2026-12-24) for its
+  first 15-20 s by any estimator, nor to 120 m for up to 10 s (seeds 1-20);
   the floor's latency then measures the geometry, this one the tracker;
 * false tracks per scan: confirmed tracks matched to no truth, averaged over
   the evaluation steps (10 Hz truth grid); the floor is <= 0.1.

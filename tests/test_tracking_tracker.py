@@ -7,6 +7,7 @@ import pytest
 from _tracking_helpers import by_time, passive_site, radar, simulate
 from droneshield.core.types import Detection, Sensor, Site
 from droneshield.tracking import Tracker, TrackerConfig, track_file
+from droneshield.tracking.config import load_tracker_config
 from droneshield.tracking.scoring import DELETED, wald_thresholds
 from scipy.stats import chi2
 
@@ -761,23 +762,27 @@ def _truth_at(t):
 
 
 def test_a_far_drone_seen_by_three_azimuth_sensors_confirms_once_its_covariance_locates_it():
-    # The first triangulation is elongated far beyond delete.max_position_sigma_m (80 m);
+    # The first triangulation is elongated far beyond delete.max_position_sigma_m (120 m);
     # the tentative track is kept while its hits pass M-of-N and confirms when temporal
-    # integration has brought its horizontal sigma under 80 m -- within 10 s -- with its
-    # error inside the 99.9 % ellipse of that covariance.
+    # integration has brought its horizontal sigma under that bound -- within 10 s -- with
+    # its error inside the 99.9 % ellipse of that covariance.
+    bound_m = load_tracker_config(None).delete["max_position_sigma_m"]
     for seed in range(3):
         tracker, snaps = _far_run(seed, 12.0)
         conf = [s for s in snaps if s.status == "confirmed"]
         assert conf, seed
         first = conf[0]
         P2 = first.covariance_array[:2, :2]
-        assert np.sqrt(np.linalg.eigvalsh(P2)[-1]) <= 80.0
+        assert np.sqrt(np.linalg.eigvalsh(P2)[-1]) <= bound_m
         assert first.t <= 10.0
         e = np.asarray(first.position[:2]) - _truth_at(first.t)[:2]
         assert e @ np.linalg.solve(P2, e) <= chi2.ppf(0.999, 2)
-        # Without the covariance rule the elongated start is dropped as vague at once.
+        assert tracker.stats["tracks_started"] == 1 and tracker.stats["deleted_vague"] == 0
+        # Without the covariance rule the elongated starts are dropped as vague at once; a
+        # track confirms only if a later start happens to be born within the bound, later.
         tracker, snaps = _far_run(seed, 12.0, confirm={"require_covariance": False})
-        assert not [s for s in snaps if s.status == "confirmed"]
+        assert tracker.stats["deleted_vague"] >= 1
+        assert all(s.t > first.t + 1.0 for s in snaps if s.status == "confirmed")
 
 
 def test_the_unobserved_height_of_an_azimuth_only_track_stays_within_its_prior():
@@ -919,12 +924,13 @@ def test_overlapping_range_hypotheses_merge_by_moment_matching():
     # (w ~ exp(llr)), with the score of their union ln((e^a + e^b) / 2); at 2 sigma
     # (BC 0.61) they are two hypotheses and both stay -- unless (init.rp_merge_located,
     # default) both are located by the site's sensors and the merged posterior is located
-    # too (horizontal sigma sqrt(40^2 + w_a w_b 80^2) = 53 m <= 80 m): then they merge the
-    # same way; at 4 sigma (81 m) they do not.
+    # too (horizontal sigma sqrt(40^2 + w_a w_b 80^2) = 53 m, within the confirmation bound,
+    # delete.max_position_sigma_m 120 m): then they merge the same way; at 7 sigma (130 m)
+    # they do not.
     P = np.diag([40.0**2, 40.0**2, 30.0**2, 5.0**2, 5.0**2, 2.0**2])
     x_a = np.array([500.0, 500.0, 60.0, 3.0, 0.0, 0.0])
     u = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    for k_sigma, located, merged in ((0.5, False, True), (2.0, False, False), (2.0, True, True), (4.0, True, False)):
+    for k_sigma, located, merged in ((0.5, False, True), (2.0, False, False), (2.0, True, True), (7.0, True, False)):
         x_b = x_a + np.r_[k_sigma * 40.0 * u, 0.0, 0.0, 0.0]
         tracker = _group_of_two(x_a, x_b, P, 12.0, 11.0, rp_merge_located=located)
         tracker._prune_groups()

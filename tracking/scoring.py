@@ -80,7 +80,7 @@ class ScoreRules:
     max_coast_s: float = 6.0
     llr_drop: float = 20.0
     tentative_max_coast_s: float = 3.0
-    max_position_sigma_m: float = 80.0
+    max_position_sigma_m: float = 120.0
     llr_floor: float = 0.0
 
     @classmethod
