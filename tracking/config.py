@@ -97,10 +97,10 @@ DEFAULT_DELETE: Mapping[str, Any] = {
     # Any track whose horizontal position sigma (largest axis, m) exceeds this is dropped;
     # also the sigma a tentative track must reach to confirm (confirm.max_position_sigma_m
     # None). 120 m admits the far field of a passive site: three RF azimuths (1.5 deg) at
-    # 1.5-2 km have a posterior CRLB of 78-122 m 10 s after the drone enters their coverage
-    # (passive-only seeds 1-20, `benchmarks/passive_crlb.py`), so a bound of 80 m could not
-    # confirm such a drone within 10 s however good the estimator (docs/tracker.md,
-    # "The confirmation sigma").
+    # 1.5-2.4 km have a posterior CRLB of up to 122 m 10 s after the drone enters their
+    # coverage (above 80 m on 12 of passive-only seeds 1-20, `benchmarks/passive_crlb.py`),
+    # so a bound of 80 m could not confirm such a drone within 10 s however good the
+    # estimator (docs/tracker.md, "The confirmation sigma").
     "max_position_sigma_m": 120.0,
     # A track of passive sensors only is dropped when one sensor of a shared_visibility type
     # (RF, acoustic) that covers it has missed it in a run whose probability under the track,

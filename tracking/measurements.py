@@ -351,7 +351,8 @@ def acoustic_delay_s(x: np.ndarray, sensor_pos_m: np.ndarray, speed_of_sound_mps
     fast = vv > v_max2
     if np.any(fast):
         v = v * np.where(fast, np.sqrt(v_max2 / np.where(fast, vv, 1.0)), 1.0)[..., None]
-    a = np.sum(v * v, -1) - c * c
+        vv = np.minimum(vv, v_max2)
+    a = vv - c * c
     b = -2.0 * np.sum(d * v, -1)
     dd = np.sum(d * d, -1)
     disc = np.maximum(b * b - 4.0 * a * dd, 0.0)

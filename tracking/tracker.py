@@ -389,9 +389,7 @@ class Tracker:
                                                              "replayed_scans", "waited_scans", "clock_jumps", "clock_restarts"}
         self._event_stats = tuple(k for k in self.stats if k not in meta)
         self._initial_state = self._state()  # what a clock restart goes back to (Tracker._restart)
-        # The empty start is the first checkpoint: a scan arriving late in the stream's first
-        # lag_s, older than the first scan run, replays from it (without it, it was never run).
-        self._checkpoints.append(((-math.inf, ""), self._initial_state))
+        self._reset_checkpoints()
 
     # ------------------------------------------------------------------ setup
     def _clutter_density(self, s) -> float:
@@ -447,10 +445,11 @@ class Tracker:
         return out
 
     def _parts(self, scans: list[_Scan]) -> list[list[_Scan]]:
-        """``scans`` in time order, cut where consecutive scans are more than ``lag_s`` apart."""
+        """``scans`` (in time order, as :meth:`_group` returns them) cut where consecutive scans
+        are more than ``lag_s`` apart."""
         lag = float(self.config.lag_s)
         parts: list[list[_Scan]] = []
-        for x in sorted(scans, key=lambda x: x.key):
+        for x in scans:
             if parts and x.t - parts[-1][-1].t <= lag:
                 parts[-1].append(x)
             else:
@@ -847,13 +846,18 @@ class Tracker:
         self._rivals, self._pending, self._held = [], [], []
         self._restore(self._initial_state)
         self._scans.clear()
-        self._checkpoints.clear()
-        self._checkpoints.append(((-math.inf, ""), self._initial_state))
-        self._last_checkpoint_t = -math.inf
+        self._reset_checkpoints()
         self._provisional = 0
         for x in again:
             x.new = True
         return self._start(again)
+
+    def _reset_checkpoints(self):
+        """Only the empty start as a checkpoint: a scan arriving late in the stream's first
+        lag_s, older than the first scan run, replays from it (without it, it was never run)."""
+        self._checkpoints.clear()
+        self._checkpoints.append(((-math.inf, ""), self._initial_state))
+        self._last_checkpoint_t = -math.inf
 
     def _wait(self, where: list[_Scan], x: _Scan):
         """Put scan ``x`` in a waiting list, merged with a scan of the same sensor and time there."""
