@@ -4,7 +4,7 @@ import pytest
 from _tracking_helpers import acoustic, by_time, observe, radar, rf, simulate
 from droneshield.core.types import Detection, Site
 from droneshield.tracking import Tracker
-from droneshield.tracking.initiation import AutoInitiator, single_point, triangulate
+from droneshield.tracking.initiation import AutoInitiator, _pair_chi2_within_ranges, single_point, triangulate
 from scipy.stats import chi2
 
 
@@ -307,6 +307,47 @@ def test_a_target_just_inside_a_sensors_range_whose_intersection_falls_beyond_it
     assert len(born) == 1 and len(born[0].sensors) == 3
     e = born[0].x[:2] - T[:2]
     assert e @ np.linalg.solve(born[0].P[:2, :2], e) <= chi2.ppf(0.999, 2)
+
+
+def test_nearly_parallel_azimuths_of_two_targets_do_not_pair_beyond_both_ranges():
+    # rf1 at the origin sees a drone at (93, 395) on 13 deg; rf2, 600 m east, sees another 48 m
+    # north of it on 10.6 deg. The two lines are 2.4 deg apart and meet 14 km out, far beyond
+    # both 2.5 km ranges, with an along-line sigma of kilometres; inside the ranges they are
+    # 450-590 m apart, against line sigmas of at most 65 m. The pair starts nothing, and with a
+    # third sensor's bearings of both drones each starts at its own drone.
+    site = Site(sensors=(rf("rf1", (0.0, 0.0, 3.0)), rf("rf2", (600.0, 0.0, 3.0)), rf("rf3", (300.0, 520.0, 3.0))))
+    d5, d3 = np.array([93.0, 395.0, 60.0]), np.array([608.0, 48.0, 138.0])
+
+    def az(sid, p):
+        d = p - np.asarray(site.sensor(sid).position, float)
+        return float(np.degrees(np.arctan2(d[0], d[1])) % 360.0)
+
+    s1, s2 = np.array([[0.0, 0.0]]), np.array([[600.0, 0.0]])
+    sig = np.radians([1.5])
+    ghost = _pair_chi2_within_ranges(s1, np.radians([az("rf1", d5)]), sig, np.array([2500.0]),
+                                     s2, np.radians([az("rf2", d3)]), sig, np.array([2500.0]), np.zeros(1), np.zeros(1))
+    assert ghost[0] > chi2.ppf(0.999, 1)  # about 22: 4.7 sigma at the best station
+    # Two lines through one point inside the ranges: that point explains both.
+    real = _pair_chi2_within_ranges(s1, np.radians([az("rf1", d3)]), sig, np.array([2500.0]),
+                                    s2, np.radians([az("rf2", d3)]), sig, np.array([2500.0]), np.zeros(1), np.zeros(1))
+    assert real[0] < 0.1
+    # Nothing inside both ranges: infinite.
+    none = _pair_chi2_within_ranges(s1, np.radians([az("rf1", d5)]), sig, np.array([100.0]),
+                                    s2, np.radians([az("rf2", d3)]), sig, np.array([100.0]), np.zeros(1), np.zeros(1))
+    assert np.isinf(none[0])
+
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    born = init.propose(0.0, [Detection(t=0.0, sensor="rf1", id="a", az_deg=az("rf1", d5)),
+                              Detection(t=0.0, sensor="rf2", id="b", az_deg=az("rf2", d3))])
+    assert born == []
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    dets = [Detection(t=0.0, sensor=sid, id=f"{sid}-{k}", az_deg=az(sid, p))
+            for sid in ("rf1", "rf2", "rf3") for k, p in enumerate((d5, d3))]
+    born = init.propose(0.0, dets)
+    assert len(born) == 2
+    for b in born:
+        assert len(b.sensors) == 3
+        assert min(np.linalg.norm(b.x[:2] - d[:2]) for d in (d5, d3)) < 1.0
 
 
 def test_range_hypotheses_that_three_sensors_located_are_merged_and_confirm():

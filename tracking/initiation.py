@@ -256,6 +256,48 @@ def triangulate(
     return x[0], P[0], float(cost[0]), int(dof[0])
 
 
+def _pair_chi2_within_ranges(sa, az_a, sig_a, maxr_a, sb, az_b, sig_b, maxr_b, motion_a_m, motion_b_m,
+                             n_grid: int = 64) -> np.ndarray:
+    """Smallest chi-square (1 dof) of two azimuths at a point inside both sensors' ranges.
+
+    For k pairs: sensor positions ``sa``, ``sb`` (k, 2) ENU m, azimuths (rad, clockwise from
+    north), their sigmas (rad), ranges (m), and the target motion allowance across each line
+    (m, ``max_speed_mps`` times the report's time offset). Stations ``p(r) = sa + r u_a`` on
+    a's ray, ``r`` on a grid up to ``maxr_a``, with ``|p - sb| <= maxr_b`` and ``p`` ahead of
+    ``sb`` along b's line; at each, the two lines' separation ``d`` (p's distance from b's
+    line) against the summed variances of the two lines there,
+    ``chi2 = d^2 / ((sig_a r)^2 + m_a^2 + (sig_b |p - sb|)^2 + m_b^2)``, the chi-square of the
+    best point between the lines at that station. ``inf`` where no station is inside both ranges.
+    """
+    k = len(sa)
+    maxr_a = np.asarray(maxr_a, float)
+    frac = np.linspace(0.0, 1.0, max(int(n_grid), 2))[None, :]
+    r = 1.0 + frac * np.maximum(maxr_a - 1.0, 0.0)[:, None]  # (k, g)
+    ua = np.stack([np.sin(az_a), np.cos(az_a)], -1)
+    ub = np.stack([np.sin(az_b), np.cos(az_b)], -1)
+    # ... and the stations where the minimum may lie between grid points: the lines'
+    # intersection (where d, linear in r, is zero) and the two where a's ray crosses the
+    # circle of b's range (the end of the feasible stretch nearest the intersection).
+    o = sa - sb
+    cross_ab = ua[:, 0] * ub[:, 1] - ua[:, 1] * ub[:, 0]
+    d0 = o[:, 0] * ub[:, 1] - o[:, 1] * ub[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r_int = np.where(cross_ab != 0.0, -d0 / cross_ab, 1.0)
+    half = np.einsum("ki,ki->k", ua, o)
+    disc = half * half - (np.einsum("ki,ki->k", o, o) - np.asarray(maxr_b, float) ** 2)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    extra = np.stack([r_int, -half - root, -half + root], -1)
+    r = np.concatenate([r, np.clip(np.nan_to_num(extra, nan=1.0, posinf=1.0, neginf=1.0), 1.0, np.maximum(maxr_a, 1.0)[:, None])], 1)
+    rel = sa[:, None, :] + r[:, :, None] * ua[:, None, :] - sb[:, None, :]  # p - sb, (k, g, 2)
+    along = np.einsum("kgi,ki->kg", rel, ub)
+    d = rel[..., 0] * ub[:, None, 1] - rel[..., 1] * ub[:, None, 0]
+    rb = np.hypot(rel[..., 0], rel[..., 1])
+    var = ((np.asarray(sig_a)[:, None] * r) ** 2 + np.asarray(motion_a_m)[:, None] ** 2
+           + (np.asarray(sig_b)[:, None] * rb) ** 2 + np.asarray(motion_b_m)[:, None] ** 2)
+    c2 = np.where((rb <= np.asarray(maxr_b, float)[:, None] * (1.0 + 1e-9)) & (along > 0.0), d * d / np.maximum(var, 1e-12), np.inf)
+    return c2.min(axis=1) if k else np.zeros(0)
+
+
 def _solve_rows(A: np.ndarray, b: np.ndarray):
     """``A[i]^-1 b[i]`` for each row (b (n, d) vectors or (n, d, k) matrices), and which
     rows were regular (singular rows give NaN)."""
@@ -589,6 +631,23 @@ class AutoInitiator:
         k_reach = float(np.sqrt(chi2.ppf(p["consistency_probability"], 1)))
         relax = np.where(~np.isfinite(allb.el[ia]) & ~np.isfinite(allb.el[ib]), k_reach * sig_line, 0.0)
         good &= (ra <= self._maxr[allb.sensor[ia]] + relax) & (rb <= self._maxr[allb.sensor[ib]] + relax)
+        # That allowance is linear in the angles, and the intersection of two lines is not: two
+        # nearly parallel azimuths meet kilometres beyond both ranges with an along-line sigma
+        # of kilometres, so the allowance admits lines that pass hundreds of metres apart
+        # everywhere inside the ranges (passive seed 37 at t = 0.35 s: rf1's azimuth of one
+        # drone and rf2's of another, 2.4 deg apart, met 14 km out; that pair took rf2's
+        # bearing of a drone 48 m from rf2, whose triangulation then used another drone's
+        # bearing and started 40 m off with a thin covariance, 6-D NEES 8,919). Such a pair is
+        # kept only if some point inside both ranges explains both azimuths
+        # (_pair_chi2_within_ranges).
+        out = good & (relax > 0) & ((ra > self._maxr[allb.sensor[ia]]) | (rb > self._maxr[allb.sensor[ib]]))
+        if np.any(out):
+            k = np.flatnonzero(out)
+            chi2_in = _pair_chi2_within_ranges(
+                self._pos[allb.sensor[ia[k]], :2], allb.az[ia[k]], allb.sig_az[ia[k]], self._maxr[allb.sensor[ia[k]]],
+                self._pos[allb.sensor[ib[k]], :2], allb.az[ib[k]], allb.sig_az[ib[k]], self._maxr[allb.sensor[ib[k]]],
+                p["max_speed_mps"] * np.abs(allb.t[ia[k]] - t_s), p["max_speed_mps"] * np.abs(allb.t[ib[k]] - t_s))
+            good[k] = chi2_in <= chi2.ppf(p["consistency_probability"], 1)
         ia, ib, ra, rb, sa, sb, ua, cross_ab = ia[good], ib[good], ra[good], rb[good], sa[good], sb[good], ua[good], cross_ab[good]
         if len(ia) == 0:
             return used_new, used_old, []
