@@ -162,3 +162,40 @@ def test_a_lone_young_track_and_one_without_the_wait_take_the_first_bearing():
 def test_bearing_wait_config_is_validated():
     with pytest.raises(ValueError, match="bearings_wait_for_velocity"):
         Tracker(Site(sensors=(radar(),)), bearings_wait_for_velocity="yes")
+
+
+def _passive_crossing(**config):
+    # Two drones whose tracks only bearings locate (three direction finders, no radar)
+    # fly past each other 25 m apart; the stream's snapshots (id, time, position, covariance).
+    site = passive_site()
+    targets = [((300.0, 700.0, 80.0), (6.0, 0.0, 0.0)), ((480.0, 725.0, 80.0), (-6.0, 0.0, 0.0))]
+    dets = simulate(site, targets, 30.0, period_s=0.5, seed=7)
+    tracker = Tracker(site, **config)
+    out = []
+    for batch in by_time(dets):
+        out += tracker.process(batch)
+    return [(s.track, s.t, tuple(s.position), np.asarray(s.covariance).round(9).tobytes()) for s in out]
+
+
+def test_passive_bearings_route_passive_only_tracks_through_their_own_associator():
+    # On a site without range-measuring sensors every track is passive-only, so
+    # passive_bearings is the associator of every direction finder's report: the stream is
+    # the one the same associator gives as the site's configured associator.
+    own = _passive_crossing(passive_bearings="jpda")
+    configured = _passive_crossing(associator="jpda")
+    assert own and own == configured
+    # and it is not the default (GNN) stream: the soft association changes the updates
+    assert own != _passive_crossing()
+    # with no passive sensor type in passive_soft_association it is the default again
+    assert _passive_crossing(passive_bearings="jpda", passive_soft_association=[]) == _passive_crossing()
+
+
+def test_passive_bearing_config_is_validated():
+    site = Site(sensors=(radar(),))
+    with pytest.raises(ValueError, match="passive_soft_association"):
+        Tracker(site, passive_soft_association="rf")
+    with pytest.raises(ValueError, match="passive_soft_association"):
+        Tracker(site, passive_soft_association=["sonar"])
+    with pytest.raises(ValueError):
+        Tracker(site, passive_bearings="no-such-associator")
+    assert Tracker(site).config.passive_bearings is None

@@ -302,7 +302,12 @@ class TrackerConfig:
     has another track within ``init.cohort_radius_m`` is not updated by those bearings
     until a second range-measuring report gives it a velocity (the bearings it gates
     are still claimed: they start no track; the scan is no opportunity for it); see
-    ``Tracker._associate``; ``timing_window`` number of
+    ``Tracker._associate``; ``passive_bearings`` the associator (name, dict or object;
+    None, the default: the configured ``associator``) of the reports of the
+    ``passive_soft_association`` sensor types (default RF and acoustic) on tracks that no
+    range-measuring sensor has detected, after the located tracks have taken theirs (on a
+    site of passive sensors only, ``passive_bearings: jpda`` is ``associator: jpda``;
+    measured in docs/tracker.md, "Passive-only tracks: soft association"); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; ``reject_stale_fixes`` an
     ADS-B report repeating the position of its aircraft's report accepted within
@@ -343,6 +348,8 @@ class TrackerConfig:
     # (min_weight: a pair whose origin probability is under 5 % moves the mixture by less
     # than 5 % of its innovation; not worth the filter update every kept pair costs)
     located_bearings: Any = field(default_factory=lambda: {"name": "jpda", "min_weight": 0.05})
+    passive_soft_association: Tuple[str, ...] = ("rf", "acoustic")
+    passive_bearings: Any = None
     bearings_wait_for_velocity: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0
@@ -389,11 +396,12 @@ class TrackerConfig:
             problems.append(f"shared_visibility must be a list of sensor types among {sorted(known_types)}, got {sv!r}")
         else:
             object.__setattr__(self, "shared_visibility", tuple(sv or ()))
-        sa = self.soft_association
-        if isinstance(sa, str) or not all(isinstance(x, str) and x in known_types for x in (sa or ())):
-            problems.append(f"soft_association must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
-        else:
-            object.__setattr__(self, "soft_association", tuple(sa or ()))
+        for key in ("soft_association", "passive_soft_association"):
+            sa = getattr(self, key)
+            if isinstance(sa, str) or not all(isinstance(x, str) and x in known_types for x in (sa or ())):
+                problems.append(f"{key} must be a list of sensor types among {sorted(known_types)}, got {sa!r}")
+            else:
+                object.__setattr__(self, key, tuple(sa or ()))
         if not isinstance(self.adsb_identity, bool):
             problems.append(f"adsb_identity must be true or false, got {self.adsb_identity!r}")
         if not isinstance(self.reject_stale_fixes, bool):

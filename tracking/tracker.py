@@ -318,6 +318,9 @@ class Tracker:
         # locates: associated softly (see _associate).
         self._located_associator = (resolve("associator", cfg.located_bearings)
                                     if cfg.located_bearings not in (None, False) else None)
+        # ... and on tracks no range-measuring sensor has detected (see _associate).
+        self._passive_associator = (resolve("associator", cfg.passive_bearings)
+                                    if cfg.passive_bearings not in (None, False) else None)
         self._est = _Estimator(self.motion, self.filter)
         # The IMM mode of largest process noise over 1 s (the manoeuvre mode), which the
         # formation pseudo-measurement leaves free (see _formation_velocity).
@@ -1271,10 +1274,13 @@ class Tracker:
         reports, which fix the tracks, stay with the configured associator. Measured on
         ``crossing-wedge`` seeds 2 / 4 / 6 (docs/tracker.md, "Bearings on located tracks"):
         with hard-assigned bearings the tracks were worse than with no RF sensor at all.
-        Passive-only tracks (no range-measuring hit) keep the configured associator:
-        there the bearings are what locates them. Located pairs are associated first;
-        a report whose marginal weight on located tracks is at least one half is then no
-        longer offered to the other tracks.
+        Passive-only tracks (no range-measuring hit) keep the configured associator,
+        unless ``config.passive_bearings`` names one for the reports of the
+        ``config.passive_soft_association`` types (on a site of passive sensors only, JPDA
+        there brought the mean NEES of passive-only seeds 1-40 inside its interval on 31 of
+        40 against 17; docs/tracker.md, "Passive-only tracks: soft association"). Located
+        pairs are associated first; a report whose marginal weight on located tracks is at
+        least one half is then no longer offered to the other tracks.
 
         A located track whose velocity is still the population prior (one range-measuring
         report) and which has another track within the cohort links' reach
@@ -1296,13 +1302,39 @@ class Tracker:
         (``_localised``). Returns the assignment and, where some track waits, a pair of
         boolean masks: the detections claimed that way, and the waiting tracks.
         """
-        if (self._located_associator is None or sensor.type not in self.config.soft_association
-                or not self._localising_bits or len(problem.pair_track) == 0):
+        cfg = self.config
+        soft_loc = self._located_associator is not None and sensor.type in cfg.soft_association
+        soft_pas = self._passive_associator is not None and sensor.type in cfg.passive_soft_association
+        if not (soft_loc or soft_pas) or len(problem.pair_track) == 0:
             return self.associator.associate(problem), None
-        located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
+        if self._localising_bits:
+            located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
+        else:
+            located = np.zeros(len(self._cols["id"]), bool)
         lp = located[problem.pair_track]
-        if not lp.any():
+        if not lp.any() and not soft_pas:
             return self.associator.associate(problem), None
+        waiting = None
+        if not lp.any():
+            a_loc, taken = Assignment.empty(), np.zeros(problem.n_detections, bool)
+        elif soft_loc:
+            a_loc, waiting, taken = self._located_assignment(problem, lp)
+        else:
+            a_loc = self.associator.associate(_sub_problem(problem, lp))
+            taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
+        rest = ~lp & ~taken[problem.pair_det]
+        if not rest.any():
+            return a_loc, waiting
+        a_rest = (self._passive_associator if soft_pas else self.associator).associate(_sub_problem(problem, rest))
+        return Assignment(np.concatenate([a_loc.track, a_rest.track]).astype(np.int64),
+                          np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
+                          np.concatenate([a_loc.weight, a_rest.weight])), waiting
+
+    def _located_assignment(self, problem: AssociationProblem, lp: np.ndarray):
+        """The located tracks' pairs ``lp`` through ``config.located_bearings``: their
+        assignment, the waiting masks of :meth:`_associate` (tracks whose velocity is still
+        the prior's, whose pairs the assignment then leaves out), and the detections the
+        located tracks took (marginal weight at least one half, the waiting tracks' too)."""
         a_loc = self._located_associator.associate(_sub_problem(problem, lp))
         taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
         waiting = None
@@ -1325,13 +1357,7 @@ class Tracker:
                 waiting[0][a_loc.det[wait]] = True
                 waiting[1][a_loc.track[wait]] = True
                 a_loc = Assignment(a_loc.track[~wait], a_loc.det[~wait], a_loc.weight[~wait])
-        rest = ~lp & ~taken[problem.pair_det]
-        if not rest.any():
-            return a_loc, waiting
-        a_rest = self.associator.associate(_sub_problem(problem, rest))
-        return Assignment(np.concatenate([a_loc.track, a_rest.track]).astype(np.int64),
-                          np.concatenate([a_loc.det, a_rest.det]).astype(np.int64),
-                          np.concatenate([a_loc.weight, a_rest.weight])), waiting
+        return a_loc, waiting, taken
 
     def _cohort_link_m(self) -> float:
         """Reach of the cohort links (m): ``init.cohort_radius_m``, default twice ``group_radius_m``."""
