@@ -199,3 +199,26 @@ def test_passive_bearing_config_is_validated():
     with pytest.raises(ValueError):
         Tracker(site, passive_bearings="no-such-associator")
     assert Tracker(site).config.passive_bearings is None
+
+
+def test_a_bearing_a_waiting_located_track_claims_is_not_offered_to_a_passive_only_track():
+    # The young located pair of the test above, and a passive-only track (no radar hit) on
+    # the first drone's line of sight, which gates the direction finder's bearing at 0.5 s.
+    # The waiting located track claims the bearing (it is not updated by it): the bearing is
+    # then no passive-only track's either, as it would be no new track's.
+    from droneshield.tracking.initiation import NewTrack
+
+    site, tracker, report = _young_pair_and_bearing()
+    x = np.array([0.0, 600.0, 100.0, 10.0, 0.0, 0.0])
+    P = np.diag([25.0**2, 25.0**2, 30.0**2, 3.0**2, 3.0**2, 1.0])
+    pid = tracker._next_id
+    tracker._add_tracks([NewTrack(0.0, x, P, ())])
+    before = {s.track: s for s in tracker.tracks("all", t_s=0.5)}
+    assert pid in before
+    tracker.process(report(site.sensors[1], 0.5, "b0"))
+    after = {s.track: s for s in tracker.tracks("all", t_s=0.5)}
+    assert pid in after
+    np.testing.assert_allclose(after[pid].covariance, before[pid].covariance, atol=1e-9)
+    # (and, as above, the located track it was claimed by is not moved either)
+    young = _first(tracker, 0.5)
+    assert young.track != pid
