@@ -391,12 +391,7 @@ class TrackerConfig:
         if not (1 <= int(c["m"]) <= int(c["n"]) <= 62):
             problems.append(f"confirm needs 1 <= m <= n <= 62, got m={c['m']!r} n={c['n']!r}")
         known_types = set(SENSOR_TYPES)
-        sv = self.shared_visibility
-        if isinstance(sv, str) or not all(isinstance(x, str) and x in known_types for x in (sv or ())):
-            problems.append(f"shared_visibility must be a list of sensor types among {sorted(known_types)}, got {sv!r}")
-        else:
-            object.__setattr__(self, "shared_visibility", tuple(sv or ()))
-        for key in ("soft_association", "passive_soft_association"):
+        for key in ("shared_visibility", "soft_association", "passive_soft_association"):
             sa = getattr(self, key)
             if isinstance(sa, str) or not all(isinstance(x, str) and x in known_types for x in (sa or ())):
                 problems.append(f"{key} must be a list of sensor types among {sorted(known_types)}, got {sa!r}")

@@ -269,7 +269,6 @@ def _pair_chi2_within_ranges(sa, az_a, sig_a, maxr_a, sb, az_b, sig_b, maxr_b, m
     ``chi2 = d^2 / ((sig_a r)^2 + m_a^2 + (sig_b |p - sb|)^2 + m_b^2)``, the chi-square of the
     best point between the lines at that station. ``inf`` where no station is inside both ranges.
     """
-    k = len(sa)
     maxr_a = np.asarray(maxr_a, float)
     frac = np.linspace(0.0, 1.0, max(int(n_grid), 2))[None, :]
     r = 1.0 + frac * np.maximum(maxr_a - 1.0, 0.0)[:, None]  # (k, g)
@@ -295,7 +294,7 @@ def _pair_chi2_within_ranges(sa, az_a, sig_a, maxr_a, sb, az_b, sig_b, maxr_b, m
     var = ((np.asarray(sig_a)[:, None] * r) ** 2 + np.asarray(motion_a_m)[:, None] ** 2
            + (np.asarray(sig_b)[:, None] * rb) ** 2 + np.asarray(motion_b_m)[:, None] ** 2)
     c2 = np.where((rb <= np.asarray(maxr_b, float)[:, None] * (1.0 + 1e-9)) & (along > 0.0), d * d / np.maximum(var, 1e-12), np.inf)
-    return c2.min(axis=1) if k else np.zeros(0)
+    return c2.min(axis=1)
 
 
 def _solve_rows(A: np.ndarray, b: np.ndarray):
@@ -628,9 +627,11 @@ class AutoInitiator:
         # point out of the other sensors' coverage, lowering the support a tuple needs.
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # near-parallel pairs: not good above
             sig_line = np.maximum(ra * allb.sig_az[ia], rb * allb.sig_az[ib]) / np.abs(cross_ab)
-        k_reach = float(np.sqrt(chi2.ppf(p["consistency_probability"], 1)))
+        gate_pair = float(chi2.ppf(p["consistency_probability"], 1))
+        k_reach = float(np.sqrt(gate_pair))
         relax = np.where(~np.isfinite(allb.el[ia]) & ~np.isfinite(allb.el[ib]), k_reach * sig_line, 0.0)
-        good &= (ra <= self._maxr[allb.sensor[ia]] + relax) & (rb <= self._maxr[allb.sensor[ib]] + relax)
+        maxr_a, maxr_b = self._maxr[allb.sensor[ia]], self._maxr[allb.sensor[ib]]
+        good &= (ra <= maxr_a + relax) & (rb <= maxr_b + relax)
         # That allowance is linear in the angles, and the intersection of two lines is not: two
         # nearly parallel azimuths meet kilometres beyond both ranges with an along-line sigma
         # of kilometres, so the allowance admits lines that pass hundreds of metres apart
@@ -640,14 +641,15 @@ class AutoInitiator:
         # bearing and started 40 m off with a thin covariance, 6-D NEES 8,919). Such a pair is
         # kept only if some point inside both ranges explains both azimuths
         # (_pair_chi2_within_ranges).
-        out = good & (relax > 0) & ((ra > self._maxr[allb.sensor[ia]]) | (rb > self._maxr[allb.sensor[ib]]))
+        out = good & (relax > 0) & ((ra > maxr_a) | (rb > maxr_b))
         if np.any(out):
             k = np.flatnonzero(out)
+            ja, jb = ia[k], ib[k]
             chi2_in = _pair_chi2_within_ranges(
-                self._pos[allb.sensor[ia[k]], :2], allb.az[ia[k]], allb.sig_az[ia[k]], self._maxr[allb.sensor[ia[k]]],
-                self._pos[allb.sensor[ib[k]], :2], allb.az[ib[k]], allb.sig_az[ib[k]], self._maxr[allb.sensor[ib[k]]],
-                p["max_speed_mps"] * np.abs(allb.t[ia[k]] - t_s), p["max_speed_mps"] * np.abs(allb.t[ib[k]] - t_s))
-            good[k] = chi2_in <= chi2.ppf(p["consistency_probability"], 1)
+                sa[k, :2], allb.az[ja], allb.sig_az[ja], maxr_a[k],
+                sb[k, :2], allb.az[jb], allb.sig_az[jb], maxr_b[k],
+                p["max_speed_mps"] * np.abs(allb.t[ja] - t_s), p["max_speed_mps"] * np.abs(allb.t[jb] - t_s))
+            good[k] = chi2_in <= gate_pair
         ia, ib, ra, rb, sa, sb, ua, cross_ab = ia[good], ib[good], ra[good], rb[good], sa[good], sb[good], ua[good], cross_ab[good]
         if len(ia) == 0:
             return used_new, used_old, []
@@ -692,7 +694,7 @@ class AutoInitiator:
         llr = np.zeros(n_c)
         n_support = np.full(n_c, 2)
         n_cover = np.zeros(n_c, dtype=np.int64)
-        gate1, gate2 = chi2.ppf(p["consistency_probability"], 1), chi2.ppf(p["consistency_probability"], 2)
+        gate1, gate2 = gate_pair, chi2.ppf(p["consistency_probability"], 2)
         active = self._last_seen >= t_s - p["silent_after_s"]
         for s in range(n_s):
             rel = pts - self._pos[s]

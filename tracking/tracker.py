@@ -1307,10 +1307,7 @@ class Tracker:
         soft_pas = self._passive_associator is not None and sensor.type in cfg.passive_soft_association
         if not (soft_loc or soft_pas) or len(problem.pair_track) == 0:
             return self.associator.associate(problem), None
-        if self._localising_bits:
-            located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
-        else:
-            located = np.zeros(len(self._cols["id"]), bool)
+        located = (self._cols["smask"] & np.uint64(self._localising_bits)) != 0
         lp = located[problem.pair_track]
         if not lp.any() and not soft_pas:
             return self.associator.associate(problem), None
