@@ -181,13 +181,15 @@ def test_passive_bearings_route_passive_only_tracks_through_their_own_associator
     # On a site without range-measuring sensors every track is passive-only, so
     # passive_bearings is the associator of every direction finder's report: the stream is
     # the one the same associator gives as the site's configured associator.
-    own = _passive_crossing(passive_bearings="jpda")
+    # (the default passive_bearings is JPDA)
+    own = _passive_crossing()
     configured = _passive_crossing(associator="jpda")
     assert own and own == configured
-    # and it is not the default (GNN) stream: the soft association changes the updates
-    assert own != _passive_crossing()
-    # with no passive sensor type in passive_soft_association it is the default again
-    assert _passive_crossing(passive_bearings="jpda", passive_soft_association=[]) == _passive_crossing()
+    # and it is not the hard assignment's stream: the soft association changes the updates
+    hard = _passive_crossing(passive_bearings=None)
+    assert own != hard
+    # with no passive sensor type in passive_soft_association it is the configured one again
+    assert _passive_crossing(passive_soft_association=[]) == hard
 
 
 def test_passive_bearing_config_is_validated():
@@ -198,7 +200,8 @@ def test_passive_bearing_config_is_validated():
         Tracker(site, passive_soft_association=["sonar"])
     with pytest.raises(ValueError):
         Tracker(site, passive_bearings="no-such-associator")
-    assert Tracker(site).config.passive_bearings is None
+    assert Tracker(site).config.passive_bearings == "jpda"
+    assert Tracker(site, passive_bearings=None).config.passive_bearings is None
 
 
 def test_a_bearing_a_waiting_located_track_claims_is_not_offered_to_a_passive_only_track():
@@ -222,3 +225,32 @@ def test_a_bearing_a_waiting_located_track_claims_is_not_offered_to_a_passive_on
     # (and, as above, the located track it was claimed by is not moved either)
     young = _first(tracker, 0.5)
     assert young.track != pid
+
+
+def test_a_bearing_a_soft_association_gives_tracks_less_than_half_of_may_start_a_track():
+    # Under JPDA (passive_bearings, default) a gated report is the track's with its
+    # origin probability; one that the tracks more likely hold than not (weights summing
+    # to 1/2 or more) starts no track, one they hold less of is offered to the initiator
+    # like a report no track took (under GNN, one no track won). In 50 false alarms per
+    # scan a bearing 8 deg off the track's (3.0 sigma of the innovation) is the track's
+    # with probability 0.17; on its predicted bearing, 0.95.
+    import dataclasses
+
+    from droneshield.tracking.initiation import NewTrack
+
+    site = Site(sensors=(dataclasses.replace(rf("a", (0.0, 0.0, 2.0)), clutter_per_scan=50.0),
+                         rf("b", (1500.0, 0.0, 2.0))))
+    P = np.diag([30.0**2, 30.0**2, 20.0**2, 2.0**2, 2.0**2, 1.0**2])
+    offered = []
+    for offset_deg in (0.0, 8.0):
+        tracker = Tracker(site)
+        first = Detection(t=0.0, sensor="a", id="a0", az_deg=45.0)
+        tracker._add_tracks([NewTrack(0.0, np.array([500.0, 500.0, 60.0, 0.0, 0.0, 0.0]), P.copy(), (first,))])
+        seen = []
+        propose = tracker.initiator.propose
+        tracker.initiator.propose = lambda t, free, **kw: (seen.extend(d.id for d in free), propose(t, free, **kw))[1]
+        tracker.process([Detection(t=0.5, sensor="a", id="a1", az_deg=45.0 + offset_deg)])
+        offered.append(("a1" in seen, tracker._cols["llr"][0]))  # (its score: a hit gains, a miss loses)
+    (near_offered, near_llr), (far_offered, far_llr) = offered
+    assert not near_offered and near_llr > far_llr  # the track took it
+    assert far_offered  # the track held it with less than half its weight: not a hit either

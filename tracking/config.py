@@ -303,11 +303,13 @@ class TrackerConfig:
     until a second range-measuring report gives it a velocity (the bearings it gates
     are still claimed: they start no track; the scan is no opportunity for it); see
     ``Tracker._associate``; ``passive_bearings`` the associator (name, dict or object;
-    None, the default: the configured ``associator``) of the reports of the
+    default JPDA; None: the configured ``associator``) of the reports of the
     ``passive_soft_association`` sensor types (default RF and acoustic) on tracks that no
     range-measuring sensor has detected, after the located tracks have taken theirs (on a
-    site of passive sensors only, ``passive_bearings: jpda`` is ``associator: jpda``;
-    measured in docs/tracker.md, "Passive-only tracks: soft association"); ``timing_window`` number of
+    site of passive sensors only, ``passive_bearings: jpda`` is ``associator: jpda``; a
+    bearing between two drones' tracks is an uncertain origin, and a hard assignment
+    leaves the tracks over-confident: measured in docs/tracker.md, "Passive-only tracks:
+    soft association"); ``timing_window`` number of
     recent per-scan timings kept for ``stats``; ``duplicate_window_s`` how long
     detection keys are remembered for duplicate detection; ``reject_stale_fixes`` an
     ADS-B report repeating the position of its aircraft's report accepted within
@@ -349,7 +351,7 @@ class TrackerConfig:
     # than 5 % of its innovation; not worth the filter update every kept pair costs)
     located_bearings: Any = field(default_factory=lambda: {"name": "jpda", "min_weight": 0.05})
     passive_soft_association: Tuple[str, ...] = ("rf", "acoustic")
-    passive_bearings: Any = None
+    passive_bearings: Any = "jpda"
     bearings_wait_for_velocity: bool = True
     timing_window: int = 20000
     duplicate_window_s: float = 10.0

@@ -1060,7 +1060,9 @@ class Tracker:
                 log_pd_assoc = log_pd + np.log(np.clip(p_vis, 1e-300, 1.0))
             problem = AssociationProblem(N, M, pt[sel], pdet[sel], ll[sel], nis[sel], log_pd_assoc, log_clutter, x6)
             assignment, waiting = self._associate(sensor, problem)
-            used_det |= assignment.associated_detections(M)
+            # A report starts no track when the tracks more likely hold it than not (its
+            # association weights sum to at least 1/2; under GNN, when a track took it).
+            used_det |= np.bincount(assignment.det, weights=assignment.weight, minlength=M) >= 0.5
             if waiting is not None:
                 # located tracks waiting for a velocity (see _associate): the bearings they
                 # gate start no track, and the scan is no opportunity for them (no miss)
@@ -1274,11 +1276,13 @@ class Tracker:
         reports, which fix the tracks, stay with the configured associator. Measured on
         ``crossing-wedge`` seeds 2 / 4 / 6 (docs/tracker.md, "Bearings on located tracks"):
         with hard-assigned bearings the tracks were worse than with no RF sensor at all.
-        Passive-only tracks (no range-measuring hit) keep the configured associator,
-        unless ``config.passive_bearings`` names one for the reports of the
-        ``config.passive_soft_association`` types (on a site of passive sensors only, JPDA
-        there brought the mean NEES of passive-only seeds 1-40 inside its interval on 31 of
-        40 against 17; docs/tracker.md, "Passive-only tracks: soft association"). Located
+        The reports of the ``config.passive_soft_association`` types (RF and acoustic) on
+        passive-only tracks (no range-measuring hit) go to ``config.passive_bearings``
+        (default JPDA; None: the configured associator): bearings of two drones sit in
+        each other's gates for seconds, and a hard assignment then leaves the tracks
+        over-confident (on a site of passive sensors only, JPDA brought the mean NEES of
+        passive-only seeds 1-40 inside its interval on 31 of 40 against 17 under GNN;
+        docs/tracker.md, "Passive-only tracks: soft association"). Located
         pairs are associated first; a report whose marginal weight on located tracks is at
         least one half is then no longer offered to the other tracks.
 
