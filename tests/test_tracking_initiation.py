@@ -437,3 +437,45 @@ def test_single_points_of_a_radar_scan_are_each_reports_single_point():
         np.testing.assert_allclose(P[k], P1, rtol=1e-10, atol=1e-9)
     with pytest.raises((ValueError, TypeError)):  # a report without its range, as single_point
         single_points(s, dets[:2] + [Detection(t=0.0, sensor="r", id="bad", az_deg=10.0, el_deg=2.0)], 20.0)
+
+
+def test_a_birth_whose_member_has_an_alternative_report_is_a_mixture_over_its_origins():
+    # Three azimuth-only sensors see one drone; sensor c also reports a second bearing
+    # 1.2 sigma from the drone's. Both tuples fit, so the birth (init.birth_origin_mixture,
+    # default) is their moment-matched mixture: its mean lies between the two tuples'
+    # refined points, its covariance is the weighted covariances plus their spread. Without
+    # the second bearing it is the tuple's own refinement, whatever the setting.
+    site = Site(sensors=(rf("a", (0, 0, 0), sigma=1.0), rf("b", (1200, 0, 0), sigma=1.0), rf("c", (600, 1100, 0), sigma=1.0)))
+    target = np.array([500.0, 500.0, 60.0])
+    rng = np.random.default_rng(3)
+    dets = {s.id: Detection(t=0.0, sensor=s.id, id=s.id, **observe(s, target, np.zeros(3), 0.0, rng, noise=False))
+            for s in site.sensors}
+    other = Detection(t=0.0, sensor="c", id="c2", az_deg=dets["c"].az_deg + 1.2)
+
+    def birth(mixture, extra=()):
+        init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors}, birth_origin_mixture=mixture)
+        born = []
+        for sid in ("a", "b", "c"):
+            born += init.propose(0.0, [dets[sid]] + [d for d in extra if d.sensor == sid])
+        return [b for b in born if len(b.sensors) == 3]
+
+    lone, lone_mixed = birth(False), birth(True)
+    assert len(lone) == len(lone_mixed) == 1
+    np.testing.assert_array_equal(lone[0].x, lone_mixed[0].x)
+    np.testing.assert_array_equal(lone[0].P, lone_mixed[0].P)
+    hard, mixed = birth(False, [other]), birth(True, [other])
+    assert len(hard) == len(mixed) == 1 and mixed[0].detections == hard[0].detections
+    # the mixture's mean moves towards the alternative's point (off c's own bearing), and
+    # its covariance along that shift holds the spread: larger than the tuple's alone
+    shift = mixed[0].x[:2] - hard[0].x[:2]
+    assert np.linalg.norm(shift) > 0.5
+    u = shift / np.linalg.norm(shift)
+    assert u @ mixed[0].P[:2, :2] @ u > u @ hard[0].P[:2, :2] @ u + (0.5 * np.linalg.norm(shift)) ** 2
+    assert init_stats_mixed(site, dets, other) == 1
+
+
+def init_stats_mixed(site, dets, other):
+    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
+    for sid in ("a", "b", "c"):
+        init.propose(0.0, [dets[sid]] + ([other] if sid == "c" else []))
+    return init.stats["mixed_births"]
