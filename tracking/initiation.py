@@ -774,6 +774,7 @@ class AutoInitiator:
         # tuple of a chunk that an earlier one's acceptance blocks was refined in vain, but
         # every result is the one triangulate() gives that tuple alone.
         refined: dict = {}
+        accepted = []
         for pos, c in enumerate(order):
             idx = member[c][member[c] >= 0]
             if used[idx].any():
@@ -808,69 +809,79 @@ class AutoInitiator:
             if not self._within_reach(x, P, allb.sensor[idx]):
                 self.stats["rejected_tuples"] += 1
                 continue
-            if p["birth_origin_mixture"]:
-                x, P = self._origin_mixture(t_s, x, P, cost, idx, allb, used)
             used[idx] = True
             tracks.append(NewTrack(float(t_s), x, P, tuple(dets)))
+            accepted.append((cost, idx))
             self.stats["triangulated"] += 1
+        if p["birth_origin_mixture"]:
+            # after the whole assignment: a report another birth took is that birth's, so only
+            # the reports no tuple took are alternative origins
+            mixed = self._origin_mixtures(t_s, [(b.x, b.P, cost, idx) for b, (cost, idx) in zip(tracks, accepted)], allb, used)
+            tracks = [NewTrack(b.t, x, P, b.detections) for b, (x, P) in zip(tracks, mixed)]
         used_old[:] = used[:n_old]
         used_new[:] = used[n_old:]
         return used_new, used_old, tracks
 
-    def _origin_mixture(self, t_s: float, x: np.ndarray, P: np.ndarray, cost: float, idx: np.ndarray,
-                        allb: _Pending, used: np.ndarray):
-        """The birth of tuple ``idx`` (refined to ``x``, ``P``, ``cost``) as a mixture over the
-        origins of its members: every other free report of a member's sensor whose azimuth
-        fits the refined point (1-dof consistency quantile of the bearing's sigma, the
-        point's spread across that line and the motion allowance) replaces the member in an
-        alternative tuple, refined from ``x``; alternatives that pass the consistency test
-        weigh their Laplace evidence, exp(-cost / 2) |P_pos|^(1/2), and the birth is the
-        moment-matched mixture (ENU m, m/s)."""
+    def _origin_mixtures(self, t_s: float, births: list, allb: _Pending, used: np.ndarray) -> list:
+        """Each accepted birth ``(x, P, cost, idx)`` (tuple ``idx`` refined to ``x``, ``P``,
+        ``cost``) as a mixture over the origins of its members; returns the ``(x, P)`` of each.
+
+        Every report of a member's sensor that no tuple took (``used`` after the assignment:
+        a report another birth took is that birth's) and whose azimuth fits the refined point
+        (1-dof consistency quantile of the bearing's sigma, the point's spread across that line
+        and the motion allowance) replaces the member in an alternative tuple, refined from
+        the point (all births' alternatives in one batch). Alternatives that pass the
+        consistency test weigh their Laplace evidence, exp(-cost / 2) |P_pos|^(1/2), against
+        the birth's, and the birth becomes the moment-matched mixture (ENU m, m/s)."""
         p = self.p
         gate = float(chi2.ppf(p["consistency_probability"], 1))
         vmax = p["max_speed_mps"]
-        alts = []
-        for m, i in enumerate(idx):
-            s = int(allb.sensor[i])
-            cand = np.flatnonzero((allb.sensor == s) & ~used & (np.abs(allb.t - t_s) <= p["window_s"]))
-            cand = cand[cand != i]
-            if len(cand) == 0:
-                continue
-            rel = x[:3] - self._pos[s]
-            hr = max(float(np.hypot(rel[0], rel[1])), 1.0)
-            az_pred = np.arctan2(rel[0], rel[1])
-            g = np.array([np.cos(az_pred), -np.sin(az_pred)]) / hr
-            t_eff = allb.t[cand] - (float(np.linalg.norm(rel)) / self._c_sound[s] if self._acoustic[s] else 0.0)
-            var = allb.sig_az[cand] ** 2 + g @ P[:2, :2] @ g + (vmax * np.abs(t_eff - t_s) / hr) ** 2
-            r = (allb.az[cand] - az_pred + np.pi) % _TWO_PI - np.pi
-            for j in cand[r**2 / var <= gate]:
-                alt = idx.copy()
-                alt[m] = j
-                alts.append(alt)
+        free = ~used & (np.abs(allb.t - t_s) <= p["window_s"])
+        alts, owner = [], []
+        for k, (x, P, _, idx) in enumerate(births):
+            for m, i in enumerate(idx):
+                s = int(allb.sensor[i])
+                cand = np.flatnonzero(free & (allb.sensor == s))
+                if len(cand) == 0:
+                    continue
+                rel = x[:3] - self._pos[s]
+                hr = max(float(np.hypot(rel[0], rel[1])), 1.0)
+                az_pred = np.arctan2(rel[0], rel[1])
+                g = np.array([np.cos(az_pred), -np.sin(az_pred)]) / hr
+                t_eff = allb.t[cand] - (float(np.linalg.norm(rel)) / self._c_sound[s] if self._acoustic[s] else 0.0)
+                var = allb.sig_az[cand] ** 2 + g @ P[:2, :2] @ g + (vmax * np.abs(t_eff - t_s) / hr) ** 2
+                r = (allb.az[cand] - az_pred + np.pi) % _TWO_PI - np.pi
+                for j in cand[r**2 / var <= gate]:
+                    alt = idx.copy()
+                    alt[m] = j
+                    alts.append(alt)
+                    owner.append(k)
+        out = [(x, P) for x, P, _, _ in births]
         if not alts:
-            return x, P
+            return out
+        owner = np.asarray(owner)
         heights = [None if np.isfinite(allb.el[a]).any() else (p["height_prior_m"], p["height_sigma_m"]) for a in alts]
         with np.errstate(over="ignore", invalid="ignore"):
             xa, Pa, ca, da, ok = triangulate_batch(
-                self.site, [[allb.dets[k] for k in a] for a in alts], t_s, x0=np.repeat(x[None], len(alts), axis=0),
+                self.site, [[allb.dets[i] for i in a] for a in alts], t_s, x0=np.stack([births[k][0] for k in owner]),
                 velocity_sigma_mps=p["velocity_sigma_mps"], velocity_sigma_vertical_mps=p["velocity_sigma_vertical_mps"],
                 height_prior=heights)
         fin = ok & np.all(np.isfinite(xa), axis=1) & np.all(np.isfinite(Pa), axis=(1, 2))
         fin &= (da <= 0) | (ca <= chi2.ppf(p["consistency_probability"], np.maximum(da, 1)))
-        if not fin.any():
-            return x, P
-        xs = np.concatenate([x[None], xa[fin]])
-        Ps = np.concatenate([P[None], Pa[fin]])
-        costs = np.concatenate([[cost], ca[fin]])
-        logdet = np.linalg.slogdet(Ps[:, :3, :3])[1]
-        lw = -0.5 * costs + 0.5 * logdet
-        w = np.exp(lw - lw.max())
-        w /= w.sum()
-        xm = w @ xs
-        dx = xs - xm
-        Pm = np.einsum("k,kij->ij", w, Ps) + np.einsum("k,ki,kj->ij", w, dx, dx)
-        self.stats["mixed_births"] += 1
-        return xm, 0.5 * (Pm + Pm.T)
+        for k in np.unique(owner[fin]):
+            sel = fin & (owner == k)
+            x, P, cost, _ = births[k]
+            xs = np.concatenate([x[None], xa[sel]])
+            Ps = np.concatenate([P[None], Pa[sel]])
+            lw = -0.5 * np.concatenate([[cost], ca[sel]]) + 0.5 * np.linalg.slogdet(Ps[:, :3, :3])[1]
+            w = np.exp(lw - lw.max())
+            w /= w.sum()
+            xm = w @ xs
+            dx = xs - xm
+            Pm = np.einsum("k,kij->ij", w, Ps) + np.einsum("k,ki,kj->ij", w, dx, dx)
+            out[k] = (xm, 0.5 * (Pm + Pm.T))
+            self.stats["mixed_births"] += 1
+        return out
 
     def _refine(self, t_s: float, cands, member: np.ndarray, pts: np.ndarray, allb: _Pending) -> dict:
         """Gauss-Newton refinement of candidate tuples ``cands``, from their intersection points."""
