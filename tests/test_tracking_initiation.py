@@ -457,25 +457,18 @@ def test_a_birth_whose_member_has_an_alternative_report_is_a_mixture_over_its_or
         born = []
         for sid in ("a", "b", "c"):
             born += init.propose(0.0, [dets[sid]] + [d for d in extra if d.sensor == sid])
-        return [b for b in born if len(b.sensors) == 3]
+        return [b for b in born if len(b.sensors) == 3], init.stats["mixed_births"]
 
-    lone, lone_mixed = birth(False), birth(True)
-    assert len(lone) == len(lone_mixed) == 1
+    (lone, _), (lone_mixed, n_lone) = birth(False), birth(True)
+    assert len(lone) == len(lone_mixed) == 1 and n_lone == 0
     np.testing.assert_array_equal(lone[0].x, lone_mixed[0].x)
     np.testing.assert_array_equal(lone[0].P, lone_mixed[0].P)
-    hard, mixed = birth(False, [other]), birth(True, [other])
+    (hard, _), (mixed, n_mixed) = birth(False, [other]), birth(True, [other])
     assert len(hard) == len(mixed) == 1 and mixed[0].detections == hard[0].detections
+    assert n_mixed == 1
     # the mixture's mean moves towards the alternative's point (off c's own bearing), and
     # its covariance along that shift holds the spread: larger than the tuple's alone
     shift = mixed[0].x[:2] - hard[0].x[:2]
     assert np.linalg.norm(shift) > 0.5
     u = shift / np.linalg.norm(shift)
     assert u @ mixed[0].P[:2, :2] @ u > u @ hard[0].P[:2, :2] @ u + (0.5 * np.linalg.norm(shift)) ** 2
-    assert init_stats_mixed(site, dets, other) == 1
-
-
-def init_stats_mixed(site, dets, other):
-    init = AutoInitiator(site, {s.id: 1e-3 for s in site.sensors})
-    for sid in ("a", "b", "c"):
-        init.propose(0.0, [dets[sid]] + ([other] if sid == "c" else []))
-    return init.stats["mixed_births"]

@@ -117,6 +117,11 @@ class Assignment:
         used[self.det[self.weight > min_weight]] = True
         return used
 
+    def held_detections(self, n_detections: int) -> np.ndarray:
+        """Boolean (n_detections,) of detections the tracks more likely hold than not: their
+        weights sum to at least one half (under GNN, the chosen ones)."""
+        return np.bincount(self.det, weights=self.weight, minlength=n_detections) >= 0.5
+
 
 class Associator(Protocol):
     """Chooses which gated detections update which tracks in one scan."""

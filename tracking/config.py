@@ -178,7 +178,7 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # candidates sharing bearings, up to this many candidates (larger groups, or 0: greedy).
     "sd_exact_max": 30,
     # A birth whose member bearing has an alternative report of the same sensor that also
-    # fits the tuple is a mixture over those origins (AutoInitiator._origin_mixture).
+    # fits the tuple is a mixture over those origins (AutoInitiator._origin_mixtures).
     "birth_origin_mixture": True,
     # A sensor with no report for this long no longer counts as covering a candidate
     # (so a silent sensor does not block initiation); at stream start all count.

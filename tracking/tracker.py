@@ -1062,7 +1062,7 @@ class Tracker:
             assignment, waiting = self._associate(sensor, problem)
             # A report starts no track when the tracks more likely hold it than not (its
             # association weights sum to at least 1/2; under GNN, when a track took it).
-            used_det |= np.bincount(assignment.det, weights=assignment.weight, minlength=M) >= 0.5
+            used_det |= assignment.held_detections(M)
             if waiting is not None:
                 # located tracks waiting for a velocity (see _associate): the bearings they
                 # gate start no track, and the scan is no opportunity for them (no miss)
@@ -1322,7 +1322,7 @@ class Tracker:
             a_loc, waiting, taken = self._located_assignment(problem, lp)
         else:
             a_loc = self.associator.associate(_sub_problem(problem, lp))
-            taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
+            taken = a_loc.held_detections(problem.n_detections)
         rest = ~lp & ~taken[problem.pair_det]
         if not rest.any():
             return a_loc, waiting
@@ -1337,7 +1337,7 @@ class Tracker:
         the prior's, whose pairs the assignment then leaves out), and the detections the
         located tracks took (marginal weight at least one half, the waiting tracks' too)."""
         a_loc = self._located_associator.associate(_sub_problem(problem, lp))
-        taken = np.bincount(a_loc.det, weights=a_loc.weight, minlength=problem.n_detections) >= 0.5
+        taken = a_loc.held_detections(problem.n_detections)
         waiting = None
         if self.config.bearings_wait_for_velocity and len(a_loc.track):
             from scipy.spatial import cKDTree
