@@ -387,10 +387,66 @@ def test_ekf_iterates_an_elevation_update_of_a_diffuse_height_to_the_exact_poste
     assert np.sqrt(one_step.P[0, 2, 2]) < 0.5 * sd
     assert it.x[0, 2] == pytest.approx(mode, abs=0.05 * sd)
     assert np.sqrt(it.P[0, 2, 2]) == pytest.approx(sd, rel=0.25)
-    # gating quantities stay those of the prior linearisation (what association used)
-    np.testing.assert_allclose(it.innovation, one_step.innovation)
-    np.testing.assert_allclose(it.log_likelihood, one_step.log_likelihood)
+    # the likelihood is the Laplace one at the mode; the gate's (at most 3 iterations)
+    # is the same to 1e-3
+    y0, S0 = EKF().innovation(model, x[None], P[None], z)
+    yl, Sl = EKF().refine_innovation(model, x[None], P[None], z, y0, S0)
+    np.testing.assert_allclose(it.innovation, yl, rtol=1e-3)
+    np.testing.assert_allclose(it.S, Sl, rtol=1e-3)
+    assert it.nis[0] == pytest.approx(float(it.innovation[0] @ np.linalg.solve(it.S[0], it.innovation[0])))
+    assert it.nis[0] == pytest.approx(float(yl[0] @ np.linalg.solve(Sl[0], yl[0])), rel=1e-3)
+    np.testing.assert_allclose(EKF(laplace_likelihood=False).update(model, x[None], P[None], z).log_likelihood,
+                               one_step.log_likelihood)
     assert np.all(np.linalg.eigvalsh(it.P[0]) > 0)
+
+
+def _log_marginal_on_a_grid(model, x, P, z):
+    """log p(z) with the height integrated exactly (horizontal state held at x), az/el in rad."""
+    h = np.linspace(-1500.0, 2500.0, 400001)
+    xs = np.repeat(x[None], h.size, 0)
+    xs[:, 2] = h
+    r = model.residual(np.repeat(z[None], h.size, 0), model.h(xs))
+    R = model.R()[0]
+    sig = np.sqrt(np.diag(R))
+    logp = -0.5 * ((h - x[2]) ** 2 / P[2, 2] + np.sum((r / sig) ** 2, axis=1))
+    top = logp.max()
+    dh = h[1] - h[0]
+    return float(top + np.log(np.sum(np.exp(logp - top)) * dh) - 0.5 * np.log(2 * np.pi * P[2, 2])
+                 - 0.5 * np.log(np.linalg.det(2 * np.pi * R)))
+
+
+def test_a_diffuse_height_is_gated_and_weighed_by_the_laplace_likelihood_at_its_mode():
+    # An azimuth-only track 600 m from an acoustic array, height at the prior 60 +- 150 m.
+    # A report 44 deg above the predicted elevation (a false alarm: it puts the drone at
+    # 700 m, 4.3 prior sigmas up) is 3 sigma of the prior linearisation, inside the
+    # 99.9 % gate; at the posterior mode (the MAP cost) it is outside. A report at the
+    # drone's own elevation stays inside either way. The Laplace log-likelihood is
+    # closer to the exact marginal density (the height integrated on a grid) than the
+    # prior linearisation's, for both reports.
+    from scipy.stats import chi2
+
+    model = AzElModel([0.0, 0.0, 0.0], 1.0, 2.0)
+    x = np.array([0.0, -597.0, 60.0, 0.0, 0.0, 0.0])
+    P = np.diag([1.0, 1.0, 150.0**2, 1.0, 1.0, 1.0])
+    gate = chi2.ppf(0.999, 2)
+    az = np.arctan2(0.0, -597.0)
+    for height_m, outside in ((700.0, True), (90.0, False)):
+        z = np.array([[az, np.arctan2(height_m, 597.0)]])
+        y0, S0 = EKF().innovation(model, x[None], P[None], z)
+        nis0 = float(y0[0] @ np.linalg.solve(S0[0], y0[0]))
+        yl, Sl = EKF().refine_innovation(model, x[None], P[None], z, y0, S0)
+        nisl = float(yl[0] @ np.linalg.solve(Sl[0], yl[0]))
+        assert nis0 < gate
+        assert (nisl > gate) == outside
+        exact = _log_marginal_on_a_grid(model, x, P, z[0])
+        ll0 = -0.5 * (nis0 + np.log(np.linalg.det(2 * np.pi * S0[0])))
+        lll = -0.5 * (nisl + np.log(np.linalg.det(2 * np.pi * Sl[0])))
+        assert abs(lll - exact) < abs(ll0 - exact) or abs(lll - exact) < 0.05
+        # off: the prior linearisation, unchanged
+        yo, So = EKF(laplace_likelihood=False).refine_innovation(model, x[None], P[None], z, y0, S0)
+        np.testing.assert_array_equal(yo, y0)
+    with pytest.raises(ValueError, match="laplace_likelihood"):
+        filter_from_config({"name": "ekf", "laplace_likelihood": "yes"})
 
 
 def test_ekf_does_not_iterate_rows_whose_prior_is_tight_in_the_measured_angles():

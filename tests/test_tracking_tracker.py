@@ -846,6 +846,43 @@ def test_a_height_no_sensor_has_measured_for_a_while_reverts_to_the_prior():
             assert last.position[2] > 200.0
 
 
+def test_an_elevation_far_above_a_diffuse_height_is_gated_at_the_posterior_mode():
+    # A drone at 60 m tracked on RF azimuths, 560 m from an acoustic array: its height is
+    # the prior's (60 +- 150 m), so over it the array's predicted elevation spreads by
+    # ~15 deg. One array report on its azimuth at 60 deg of elevation puts it 700 m up
+    # (what a false alarm on that bearing does): 3.3 sigma under the linearisation at
+    # the prior height (inside the 99.9 % gate), past the gate at the posterior mode,
+    # which is where the update would put it (the MAP cost: 4 prior sigmas of height).
+    # With laplace_likelihood (the default) the report is not taken; with the prior
+    # linearisation it lifts the track to 650 m. A report putting the drone 300 m up
+    # (1.6 prior sigmas) is taken either way.
+    from _tracking_helpers import acoustic, rf
+
+    site = Site(sensors=(rf("rf1", (0, 0, 3), sigma=1.5, pd=1.0), rf("rf2", (600, 0, 3), sigma=1.5, pd=1.0),
+                         rf("rf3", (300, 520, 3), sigma=1.5, pd=1.0),
+                         acoustic("ac1", (450, -250, 2), pd=0.9, max_range_m=1000.0)))
+    target = [((500.0, 300.0, 60.0), (2.0, 1.0, 0.0))]
+    ac = site.sensors[3]
+    rf_dets = [d for d in simulate(site, target, 12.0, period_s=0.5, seed=2, offsets=[0.0, 0.17, 0.33, 0.0])
+               if d.sensor != "ac1"]
+    rel = np.asarray(target[0][0]) + 5.0 * np.asarray(target[0][1]) - ac.position_array
+    az = np.degrees(np.arctan2(rel[0], rel[1])) % 360.0
+    for height_m, laplace, taken in ((700.0, True, False), (700.0, False, True), (300.0, True, True)):
+        el = np.degrees(np.arctan2(height_m - ac.position_array[2], np.hypot(rel[0], rel[1])))
+        dets = sorted(rf_dets + [Detection(t=5.0, sensor="ac1", id="ac-fa", az_deg=float(az), el_deg=float(el))],
+                      key=lambda d: (d.t, d.sensor))
+        tracker = Tracker(site, filter={"name": "ekf", "laplace_likelihood": laplace})
+        snaps = [s for b in by_time(dets) for s in tracker.process(b)]
+        used = [s for s in snaps if "ac1" in s.sensors]
+        assert bool(used) == taken
+        after = [s.position[2] for s in snaps if 5.0 <= s.t < 6.0]
+        assert after
+        if taken:
+            assert used[0].position[2] > 0.8 * height_m
+        else:
+            assert max(abs(z - 60.0) for z in after) < 5.0
+
+
 def test_reports_of_a_sensor_cannot_update_a_track_far_beyond_its_range():
     # An acoustic array reaching 1000 m reports, every 0.2 s, the far drone's azimuth with
     # an elevation putting it 400 m up (what a false alarm on that bearing does): the drone

@@ -41,6 +41,7 @@ __all__ = [
 ]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
+_GATE_ITERATIONS = 3
 
 
 @dataclass(frozen=True)
@@ -253,13 +254,17 @@ class EKF:
     name = "ekf"
     additive_noise = True  # S = H P H^T + R (see Filter)
 
-    def __init__(self, iterate_spread_rad: float | None = 0.25, max_iterations: int = 10):
+    def __init__(self, iterate_spread_rad: float | None = 0.25, max_iterations: int = 10,
+                 laplace_likelihood: bool = True):
         if iterate_spread_rad is not None and not iterate_spread_rad > 0:
             raise ValueError(f"iterate_spread_rad must be > 0 or None, got {iterate_spread_rad!r}")
         if int(max_iterations) < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
+        if not isinstance(laplace_likelihood, (bool, np.bool_)):
+            raise ValueError(f"laplace_likelihood must be true or false, got {laplace_likelihood!r}")
         self.iterate_spread_rad = None if iterate_spread_rad is None else float(iterate_spread_rad)
         self.max_iterations = int(max_iterations)
+        self.laplace_likelihood = bool(laplace_likelihood)
 
     def predict(self, motion, x, P, dt_s):
         """Propagate (n, d) states and (n, d, d) covariances over ``dt_s`` (n,) seconds."""
@@ -297,8 +302,67 @@ class EKF:
         P_new = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ R @ Kt
         ll, nis = gaussian_log_likelihood(y, L, Linv)
         if self.iterate_spread_rad is not None:
-            x_new, P_new = self._iterate_diffuse(meas, x, P, z, H, S, x_new, P_new)
+            it = self._iterate_diffuse(meas, x, P, z, H, S, x_new, P_new)
+            if it is not None:
+                rows, bx, bP, yl, Sl = it
+                x_new, P_new = x_new.copy(), P_new.copy()
+                x_new[rows], P_new[rows] = bx, bP
+                if self.laplace_likelihood:
+                    y, S_used = y.copy(), S_used.copy()
+                    y[rows], S_used[rows] = yl, Sl
+                    Ll, jl = cholesky_with_jitter(Sl)
+                    ll, nis = ll.copy(), nis.copy()
+                    ll[rows], nis[rows] = gaussian_log_likelihood(yl, Ll)
+                    jitter = jitter.copy()
+                    jitter[rows] = np.maximum(jitter[rows], jl)
         return UpdateResult(x_new, _positive_definite(P_new), y, S_used, ll, nis, jitter)
+
+    def refine_innovation(self, meas, x, P, z, y, S):
+        r"""Gating innovations of rows whose prior is diffuse in an angle, at the posterior mode.
+
+        ``y`` (n, dim), ``S`` (n, dim, dim) are :meth:`innovation`'s (linearised at the
+        prior mean). Rows that :meth:`update` iterates (``iterate_spread_rad``) get
+        instead the Laplace approximation of the measurement's marginal density,
+        linearised at the iterated posterior mode x*:
+
+        .. math::  \tilde y = z \ominus h(x^*) + H^*(x^* - \hat x),\quad
+                   \tilde S = H^* P H^{*T} + R
+
+        so that :math:`\tilde y^T \tilde S^{-1} \tilde y` is the MAP cost (prior term
+        plus measurement term) and the gate, the association weights and the IMM's mode
+        likelihoods are those of the update that is made. Linearised at the prior mean,
+        an elevation 44 deg above a height prior of 60 +- 150 m seen from 600 m is
+        3 sigma (NIS 9, inside the gate), while the height it implies is 4.3 sigma of
+        the prior. Other rows (and all rows with ``laplace_likelihood`` false) are
+        returned as given.
+        """
+        if self.iterate_spread_rad is None or not self.laplace_likelihood:
+            return y, S
+        x, P = _as_batch(x, P)
+        mask = getattr(meas, "angle_mask", None)
+        if mask is None or not np.any(mask) or not len(x):
+            return y, S
+        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
+        rows = np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
+        if not len(rows):
+            return y, S
+        take = getattr(meas, "take", None)
+        if getattr(meas, "n_rows", 1) != 1 and take is None:
+            return y, S
+        m = meas if getattr(meas, "n_rows", 1) == 1 else take(rows)
+        xr, Pr, zr = x[rows], P[rows], np.asarray(z, dtype=float)[rows]
+        yr, Hr, Rr, PHt, Sr = self._linearise(m, xr, Pr, zr)
+        try:
+            K = PHt @ np.linalg.inv(Sr)
+        except np.linalg.LinAlgError:
+            return y, S
+        out = self._gauss_newton(m, xr, Pr, zr, xr + _mv(K, yr), max_iterations=min(self.max_iterations, _GATE_ITERATIONS))
+        if out is None:
+            return y, S
+        _, _, yl, Sl = out
+        y, S = np.array(y, dtype=float, copy=True), np.array(S, dtype=float, copy=True)
+        y[rows], S[rows] = yl, Sl
+        return y, S
 
     def _iterate_diffuse(self, meas, x, P, z, H, S, x_ekf, P_ekf):
         """Gauss-Newton (iterated EKF) updates for rows whose prior is diffuse in an angle.
@@ -313,38 +377,57 @@ class EKF:
         likelihood by Gauss-Newton, Bell & Cathey 1993):
         x_{i+1} = x^- + K_i (z - h(x_i) - H_i (x^- - x_i)), K_i from H_i = dh/dx at
         x_i, and the Joseph covariance with the last K_i, H_i. An iterate is kept
-        only if it lowers the MAP cost below the one-step EKF's; gating and the
-        likelihood stay those of the prior linearisation (the association's).
+        only if it lowers the MAP cost below the one-step EKF's. With
+        ``laplace_likelihood`` the rows' likelihood and NIS are then the Laplace
+        approximation at the mode (see :meth:`refine_innovation`, which gives the
+        association the same numbers); without it, those of the prior linearisation.
+
+        Returns None (no row iterated) or ``(rows, x, P, y, S)`` for the iterated rows.
         """
         mask = getattr(meas, "angle_mask", None)
         if mask is None or not np.any(mask):
-            return x_ekf, P_ekf
+            return None
         spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
         rows = np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
         if not len(rows):
-            return x_ekf, P_ekf
+            return None
         take = getattr(meas, "take", None)
         if getattr(meas, "n_rows", 1) != 1 and take is None:
-            return x_ekf, P_ekf
+            return None
         m = meas if getattr(meas, "n_rows", 1) == 1 else take(rows)
-        xp, Pp, zr = x[rows], P[rows], np.asarray(z, dtype=float)[rows]
+        out = self._gauss_newton(m, x[rows], P[rows], np.asarray(z, dtype=float)[rows], x_ekf[rows], P_ekf[rows])
+        return None if out is None else (rows,) + out
+
+    def _gauss_newton(self, m, xp, Pp, zr, x_start, P_start=None, max_iterations=None):
+        """Gauss-Newton from ``x_start`` (the one-step EKF posterior, covariance ``P_start``)
+        to the MAP of N(x; xp, Pp) x N(zr; h(x), R), rows (n, d) at once.
+
+        Returns ``(x*, P*, y*, S*)``: the best iterate (an iterate is kept only where it
+        lowers the MAP cost), its Joseph covariance (None when ``P_start`` is None: the
+        gate needs none), and the Laplace innovation ``y* = zr - h(x*) + H*(x* - xp)``
+        with ``S* = H* Pp H*^T + R`` linearised there; None where the prior does not invert.
+        """
         n, d = xp.shape
         R = _broadcast_R(m, n)
         Rinv = np.linalg.inv(R)
         try:
             Pinv = np.linalg.inv(Pp)
         except np.linalg.LinAlgError:
-            return x_ekf, P_ekf
+            return None
 
         def cost(xi):
             r = m.residual(zr, m.h(xi[:, :6]))
             dx = xi - xp
-            return np.einsum("ni,nij,nj->n", dx, Pinv, dx) + np.einsum("ni,nij,nj->n", r, Rinv, r)
+            return np.sum(dx * _mv(Pinv, dx), -1) + np.sum(r * _mv(Rinv, r), -1)
 
-        xi = x_ekf[rows].copy()
-        best_x, best_P, best_c = xi.copy(), P_ekf[rows].copy(), cost(xi)
+        xi = np.array(x_start, dtype=float, copy=True)
+        best_x, best_c = xi.copy(), cost(xi)
+        # gain and slope of each row's best iterate: its Joseph covariance is formed once, at the end
+        best_K = np.zeros((n, d, R.shape[-1])) if P_start is not None else None
+        best_H = np.zeros((n, R.shape[-1], d)) if P_start is not None else None
+        improved = np.zeros(n, bool)
         active = np.ones(n, bool)
-        for _ in range(self.max_iterations):
+        for _ in range(self.max_iterations if max_iterations is None else int(max_iterations)):
             Hi = _pad_jacobian(m.jacobian(xi[:, :6]), d)
             r = m.residual(zr, m.h(xi[:, :6]))
             PHt = Pp @ np.swapaxes(Hi, -1, -2)
@@ -357,9 +440,10 @@ class EKF:
             c = cost(x_next)
             better = active & np.isfinite(c) & (c < best_c)
             if better.any():
-                IKH = np.eye(d) - Ki[better] @ Hi[better]
-                best_P[better] = IKH @ Pp[better] @ np.swapaxes(IKH, -1, -2) + Ki[better] @ R[better] @ np.swapaxes(Ki[better], -1, -2)
                 best_x[better] = x_next[better]
+                if best_K is not None:
+                    best_K[better], best_H[better] = Ki[better], Hi[better]
+                improved |= better
                 step = np.abs(best_c[better] - c[better])
                 best_c[better] = c[better]
                 done = np.zeros(n, bool)
@@ -369,9 +453,17 @@ class EKF:
             if not active.any():
                 break
             xi = np.where(active[:, None], x_next, xi)
-        x_out, P_out = x_ekf.copy(), P_ekf.copy()
-        x_out[rows], P_out[rows] = best_x, best_P
-        return x_out, P_out
+        best_P = None
+        if P_start is not None:
+            best_P = np.array(P_start, dtype=float, copy=True)
+            if improved.any():
+                K, Hb = best_K[improved], best_H[improved]
+                IKH = np.eye(d) - K @ Hb
+                best_P[improved] = IKH @ Pp[improved] @ np.swapaxes(IKH, -1, -2) + K @ R[improved] @ np.swapaxes(K, -1, -2)
+        Hs = _pad_jacobian(m.jacobian(best_x[:, :6]), d)
+        ys = m.residual(zr, m.h(best_x[:, :6])) + _mv(Hs, best_x - xp)
+        Ss = _sym(Hs @ Pp @ np.swapaxes(Hs, -1, -2) + R)
+        return best_x, best_P, ys, Ss
 
 
 def _circular_weighted_mean(Z: np.ndarray, w: np.ndarray, angle_mask: np.ndarray) -> np.ndarray:

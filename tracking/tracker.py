@@ -208,6 +208,39 @@ class _Estimator:
         logc = np.log(np.maximum(cols["mu"], 1e-300))
         return y.reshape(n, M, dim), S.reshape(n, M, dim, dim), logc
 
+    def refine_pair_innovations(self, pred, pt, pdet, meas_all, z_all, y, S, skip=None, max_nis=None):
+        """The filter's ``refine_innovation`` of the mode-matched pair innovations ``y``
+        (P, M, dim), ``S`` (P, M, dim, dim) of tracks ``pt`` and reports ``pdet``; the
+        pairs the filter would not iterate, those where ``skip`` (P,) is true and the
+        pair-modes whose NIS under ``y``, ``S`` exceeds ``max_nis`` are returned
+        unchanged (a filter without ``refine_innovation`` changes nothing)."""
+        refine = getattr(self.filter, "refine_innovation", None)
+        thr = getattr(self.filter, "iterate_spread_rad", None)
+        mask = getattr(meas_all, "angle_mask", None)
+        if refine is None or thr is None or not getattr(self.filter, "laplace_likelihood", False) \
+                or mask is None or not np.any(mask) or not len(pt):
+            return y, S
+        P_, M, dim = y.shape
+        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
+        diffuse = np.any(spread > thr, axis=-1)
+        if skip is not None:
+            diffuse &= ~np.asarray(skip, bool)[:, None]
+        pair, mode = np.nonzero(diffuse)
+        if max_nis is not None and len(pair):
+            keep = nis_logdet(y[pair, mode], S[pair, mode])[0] <= max_nis
+            pair, mode = pair[keep], mode[keep]
+        if not len(pair):
+            return y, S
+        x = pred["x"][pt[pair]]
+        P = pred["P"][pt[pair]]
+        if self.imm is not None:
+            x, P = x[np.arange(len(pair)), mode], P[np.arange(len(pair)), mode]
+        meas = meas_all.take(pdet[pair]) if getattr(meas_all, "n_rows", 1) > 1 else meas_all
+        yr, Sr = refine(meas, x, P, z_all[pdet[pair]], y[pair, mode], S[pair, mode])
+        y, S = y.copy(), S.copy()
+        y[pair, mode], S[pair, mode] = yr, Sr
+        return y, S
+
     def update(self, cols, meas, z, one_step=None):
         """Updated columns and the log-likelihood (n,) of each row's measurement.
 
@@ -236,6 +269,10 @@ class _Estimator:
         st, ll = self.imm.update(meas, self._imm_state(cols), z)
         return {"x": st.x, "P": st.P, "mu": st.mu}, ll
 
+
+# Pairs whose prior-linearised NIS exceeds this many gates (chi-square at gate_probability)
+# are not refined at their posterior mode (Tracker._gate).
+_REFINE_GATE_FACTOR = 3.0
 
 def _take(cols: dict[str, np.ndarray], idx) -> dict[str, np.ndarray]:
     return {k: v[idx] for k, v in cols.items()}
@@ -1930,6 +1967,17 @@ class Tracker:
         else:
             rows = {k: v[pt] for k, v in pred.items()}
             y, S, logc = self._est.mode_innovations(rows, meas_all.take(pdet), z_all[pdet])
+        # Pairs whose prior is diffuse in a measured angle are gated (and weighed) by the
+        # Laplace approximation at their iterated posterior mode, as their update is made
+        # (EKF.refine_innovation): not by the prior linearisation, which is far off there.
+        # Range-parameterised group members keep the one-step update (Tracker._scan_update)
+        # and so their prior linearisation here too.
+        # Pairs beyond _REFINE_GATE_FACTOR gates under the prior linearisation are left
+        # as they are: they are most of the diffuse pairs (at 300 drones 17k of 27k
+        # pair-modes a run) and their mode search is what costs (a few ms a scan there).
+        y, S = self._est.refine_pair_innovations(pred, pt, pdet, meas_all, z_all, y, S,
+                                                 skip=self._cols["group"][pt] >= 0,
+                                                 max_nis=_REFINE_GATE_FACTOR * gamma)
         # Jitter only the (rare) innovation covariances that do not factor, never crash.
         nis_m, logdet, jitter = nis_logdet(y.reshape(-1, dim), S.reshape(-1, dim, dim))
         nis_m, logdet = nis_m.reshape(y.shape[:2]), logdet.reshape(y.shape[:2])
