@@ -308,9 +308,9 @@ class EKF:
                 x_new, P_new = x_new.copy(), P_new.copy()
                 x_new[rows], P_new[rows] = bx, bP
                 if self.laplace_likelihood:
-                    y, S_used = y.copy(), S_used.copy()
-                    y[rows], S_used[rows] = yl, Sl
                     Ll, jl = cholesky_with_jitter(Sl)
+                    y, S_used = y.copy(), S_used.copy()
+                    y[rows], S_used[rows] = yl, Sl + jl[:, None, None] * np.eye(Sl.shape[-1])
                     ll, nis = ll.copy(), nis.copy()
                     ll[rows], nis[rows] = gaussian_log_likelihood(yl, Ll)
                     jitter = jitter.copy()

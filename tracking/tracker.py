@@ -220,7 +220,6 @@ class _Estimator:
         if refine is None or thr is None or not getattr(self.filter, "laplace_likelihood", False) \
                 or mask is None or not np.any(mask) or not len(pt):
             return y, S
-        P_, M, dim = y.shape
         spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
         diffuse = np.any(spread > thr, axis=-1)
         if skip is not None:
