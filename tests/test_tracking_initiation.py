@@ -472,3 +472,43 @@ def test_a_birth_whose_member_has_an_alternative_report_is_a_mixture_over_its_or
     assert np.linalg.norm(shift) > 0.5
     u = shift / np.linalg.norm(shift)
     assert u @ mixed[0].P[:2, :2] @ u > u @ hard[0].P[:2, :2] @ u + (0.5 * np.linalg.norm(shift)) ** 2
+
+
+def test_a_tuple_waits_for_the_scan_of_a_sensor_that_covers_it_and_has_not_scanned():
+    # Two drones, A and B. rf1's bearing of A and rf2's of B cross at G, and an acoustic
+    # false alarm lies on G's azimuth from ac1, 0.05 s later: three sensors agree on G
+    # before rf3 (which covers G, A and B, and scans 0.33 s into the stream) has scanned.
+    # The true pairs (rf1 and rf2 on A, on B) have no third supporter yet. Without the wait
+    # the ghost G is born at once; with it (init.birth_waits_for_scans, off by default) the
+    # tuple waits for rf3, whose bearings of A and B then start the true tracks, and G,
+    # which rf3 does not see, is never born.
+    site = Site(sensors=(rf("rf1", (0, 0, 3), sigma=1.0, pd=0.9), rf("rf2", (600, 0, 3), sigma=1.0, pd=0.9),
+                         rf("rf3", (300, 520, 3), sigma=1.0, pd=0.9),
+                         acoustic("ac1", (300, 250, 2), pd=0.9, max_range_m=1000.0)))
+    a, b, g = np.array([500.0, 500.0, 60.0]), np.array([100.0, 500.0, 60.0]), np.array([300.0, 300.0, 60.0])
+
+    def az(sensor, p):
+        rel = p - np.asarray(sensor.position, float)
+        return float(np.degrees(np.arctan2(rel[0], rel[1])) % 360.0)
+
+    rf1, rf2, rf3, ac1 = site.sensors
+    dets = [Detection(t=0.0, sensor="rf1", id="rf1-A", az_deg=az(rf1, a)), Detection(t=0.0, sensor="rf1", id="rf1-B", az_deg=az(rf1, b)),
+            Detection(t=0.0, sensor="rf2", id="rf2-A", az_deg=az(rf2, a)), Detection(t=0.0, sensor="rf2", id="rf2-B", az_deg=az(rf2, b)),
+            Detection(t=0.05, sensor="ac1", id="ac1-fa", az_deg=az(ac1, g), el_deg=10.0),
+            Detection(t=0.33, sensor="rf3", id="rf3-A", az_deg=az(rf3, a)), Detection(t=0.33, sensor="rf3", id="rf3-B", az_deg=az(rf3, b))]
+
+    def births(wait):
+        init = AutoInitiator(site, min_sensors=3, birth_waits_for_scans=wait, range_parameterised=False)
+        out = []
+        for batch in by_time(dets):
+            out += [(t.t, np.asarray(t.x[:2])) for t in init.propose(batch[0].t, batch)]
+        return out, init.stats
+
+    out, stats = births(False)
+    assert any(np.linalg.norm(x - g[:2]) < 20.0 for _, x in out)
+    out, stats = births(True)
+    assert stats["births_waiting"] >= 1
+    assert not any(np.linalg.norm(x - g[:2]) < 100.0 for _, x in out)
+    assert all(t >= 0.33 for t, _ in out)
+    for p in (a, b):
+        assert any(np.linalg.norm(x - p[:2]) < 20.0 for _, x in out)

@@ -180,6 +180,13 @@ DEFAULT_INIT: Mapping[str, Any] = {
     # A birth whose member bearing has an alternative report of the same sensor that also
     # fits the tuple is a mixture over those origins (AutoInitiator._origin_mixtures).
     "birth_origin_mixture": True,
+    # A triangulated tuple that a non-member sensor covers but has not scanned since the
+    # tuple's first report waits (at most that sensor's scan_period_s) for its scan.
+    # Off by default: on passive seeds 1-40 it removes seed 28's start-up ghosts (latency
+    # 19.3 -> 2.8 s, false tracks 0.209 -> 0.071) and seed 31's late confirmation, but
+    # seeds 26 / 37 get new ones (false tracks 0.008 / 0.039 -> 0.124 / 0.209): floor
+    # failures 12 -> 13 (docs/tracker.md, "A tuple waits for a scan").
+    "birth_waits_for_scans": False,
     # A sensor with no report for this long no longer counts as covering a candidate
     # (so a silent sensor does not block initiation); at stream start all count.
     "silent_after_s": 5.0,

@@ -482,7 +482,7 @@ class AutoInitiator:
         self.clutter_density = dict(clutter_density or {})
         self.pending = _Pending()
         self._next_group = 0
-        self.stats = {"triangulated": 0, "single_point": 0, "rp_groups": 0, "rejected_tuples": 0, "implausible_height": 0, "pending_overflow": 0,
+        self.stats = {"triangulated": 0, "single_point": 0, "rp_groups": 0, "rejected_tuples": 0, "births_waiting": 0, "implausible_height": 0, "pending_overflow": 0,
                       "mixed_births": 0}
         if site is not None:
             self.bind(site, clutter_density)
@@ -500,14 +500,16 @@ class AutoInitiator:
         self._acoustic = np.array([s.type == "acoustic" for s in self._sensors], bool)
         self._c_sound = np.array([s.speed_of_sound_mps for s in self._sensors], float)
         self._last_seen = np.full(len(self._sensors), -np.inf)
+        self._last_scan = np.full(len(self._sensors), -np.inf)  # a sensor's last report, not presumed
 
     # -- rollback support ----------------------------------------------------
     def snapshot(self):
-        return (self.pending, self._next_group, self._last_seen.copy())
+        return (self.pending, self._next_group, self._last_seen.copy(), self._last_scan.copy())
 
     def restore(self, s):
-        self.pending, self._next_group, last = s
+        self.pending, self._next_group, last, scan = s
         self._last_seen = last.copy()
+        self._last_scan = scan.copy()
 
     # -- main entry ----------------------------------------------------------
     def propose(self, t_s: float, detections: Sequence[Detection], held: Sequence[Detection] = ()) -> list[NewTrack]:
@@ -541,16 +543,18 @@ class AutoInitiator:
         passive.extend(d for d in held if self._sensors[self._index[d.sensor]].type in PASSIVE_TYPES)
         if detections or held:
             self._last_seen[self._index[(detections or held)[0].sensor]] = t_s
+            self._last_scan[self._index[(detections or held)[0].sensor]] = t_s
         # Drop bearings that waited too long.
         if len(self.pending):
             self.pending = self.pending.take(self.pending.t >= t_s - p["window_s"])
         if passive:
             new = self._as_pending(passive)
+            self._held_new = np.zeros(len(new), bool)
             used_new, used_old, tracks = self._triangulate_new(t_s, new)
             out.extend(tracks)
             if len(self.pending):
                 self.pending = self.pending.take(~used_old)
-            may_start = (np.arange(len(passive)) < n_free)[~used_new]
+            may_start = ((np.arange(len(passive)) < n_free) & ~self._held_new)[~used_new]
             new = new.take(~used_new)
             if p["range_parameterised"] and len(new):
                 started, consumed_old, rp_tracks = self._range_parameterised(t_s, new, may_start)
@@ -697,10 +701,12 @@ class AutoInitiator:
         n_cover = np.zeros(n_c, dtype=np.int64)
         gate1, gate2 = gate_pair, chi2.ppf(p["consistency_probability"], 2)
         active = self._last_seen >= t_s - p["silent_after_s"]
+        covered_by = np.zeros((n_c, n_s), bool)
         for s in range(n_s):
             rel = pts - self._pos[s]
             rng = np.linalg.norm(rel, axis=1)
             covers = (rng <= self._cover_r[s]) & active[s]
+            covered_by[:, s] = covers
             is_member = member[:, s] >= 0
             n_cover += covers | is_member
             sel = np.flatnonzero(allb.sensor == s)
@@ -763,6 +769,7 @@ class AutoInitiator:
             llr += np.where(passes, gain, np.where(covers, np.log1p(-pd), 0.0))
         need = np.minimum(int(p["min_sensors"]), np.maximum(n_cover, 2))
         viable = np.flatnonzero((n_support >= need) & (llr > 0.0))
+        waits = self._waits_for_a_scan(t_s, member, covered_by, allb) if p["birth_waits_for_scans"] else None
         # 3. greedy S-D assignment: best score first, each bearing once.
         used = np.zeros(len(allb), bool)
         tracks = []
@@ -775,9 +782,10 @@ class AutoInitiator:
         # every result is the one triangulate() gives that tuple alone.
         refined: dict = {}
         accepted = []
+        held = np.zeros(len(allb), bool)  # members of tuples that wait for a sensor's scan
         for pos, c in enumerate(order):
             idx = member[c][member[c] >= 0]
-            if used[idx].any():
+            if (used[idx] | held[idx]).any():
                 continue
             if c not in refined:
                 chunk = [c]
@@ -809,6 +817,13 @@ class AutoInitiator:
             if not self._within_reach(x, P, allb.sensor[idx]):
                 self.stats["rejected_tuples"] += 1
                 continue
+            if waits is not None and waits[c]:
+                # its reports stay pending (and start nothing else this scan): the next
+                # tuple formed with the awaited sensor's report, or without it once that
+                # sensor has had its scan, is scored on all the evidence
+                held[idx] = True
+                self.stats["births_waiting"] += 1
+                continue
             used[idx] = True
             tracks.append(NewTrack(float(t_s), x, P, tuple(dets)))
             accepted.append((cost, idx))
@@ -820,7 +835,26 @@ class AutoInitiator:
             tracks = [NewTrack(b.t, x, P, b.detections) for b, (x, P) in zip(tracks, mixed)]
         used_old[:] = used[:n_old]
         used_new[:] = used[n_old:]
+        self._held_new = held[n_old:]
         return used_new, used_old, tracks
+
+    def _waits_for_a_scan(self, t_s: float, member: np.ndarray, covered_by: np.ndarray, allb: _Pending) -> np.ndarray:
+        """(n_c,) bool: candidates covered by a sensor that is not a member and has had no
+        scan since the candidate's earliest report, while less than that sensor's scan
+        period has passed since (``Sensor.scan_period_s``; a sensor without one is not
+        waited for). Such a sensor's miss is not yet evidence, and its report may belong:
+        at stream start rf1's and rf2's bearings and one acoustic false alarm on their
+        intersection make a three-sensor ghost before rf3 has scanned at all."""
+        has = member >= 0
+        t_min = np.min(np.where(has, allb.t[np.maximum(member, 0)], np.inf), axis=1)
+        waits = np.zeros(len(member), bool)
+        for s, sensor in enumerate(self._sensors):
+            period = getattr(sensor, "scan_period_s", None)
+            if not period or not np.isfinite(period) or period <= 0:
+                continue
+            not_heard = self._last_scan[s] < t_min - 1e-9
+            waits |= covered_by[:, s] & ~has[:, s] & not_heard & (t_s - t_min < float(period))
+        return waits
 
     def _origin_mixtures(self, t_s: float, births: list, allb: _Pending, used: np.ndarray) -> list:
         """Each accepted birth ``(x, P, cost, idx)`` (tuple ``idx`` refined to ``x``, ``P``,
