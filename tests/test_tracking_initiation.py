@@ -512,3 +512,12 @@ def test_a_tuple_waits_for_the_scan_of_a_sensor_that_covers_it_and_has_not_scann
     assert all(t >= 0.33 for t, _ in out)
     for p in (a, b):
         assert any(np.linalg.norm(x - p[:2]) < 20.0 for _, x in out)
+
+
+@pytest.mark.parametrize("key", ["birth_origin_mixture", "birth_waits_for_scans"])
+def test_the_birth_switches_must_be_booleans(key):
+    from droneshield.tracking.config import TrackerConfig
+
+    with pytest.raises(ValueError, match=f"init.{key} must be true or false"):
+        TrackerConfig.from_dict({"init": {key: "yes"}})
+    assert TrackerConfig.from_dict({"init": {key: True}}).init[key] is True

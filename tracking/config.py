@@ -424,8 +424,9 @@ class TrackerConfig:
         cr = self.init["cohort_radius_m"]
         if cr is not None and not (isinstance(cr, (int, float)) and not isinstance(cr, bool) and math.isfinite(cr) and cr > 0):
             problems.append(f"init.cohort_radius_m must be a positive number or null, got {cr!r}")
-        if not isinstance(self.init["cohort_hold"], bool):
-            problems.append(f"init.cohort_hold must be true or false, got {self.init['cohort_hold']!r}")
+        for key in ("cohort_hold", "birth_origin_mixture", "birth_waits_for_scans"):
+            if not isinstance(self.init[key], bool):
+                problems.append(f"init.{key} must be true or false, got {self.init[key]!r}")
         vn = self.vertical_noise
         if not 0.0 < float(vn["min_scale"]) <= 1.0 <= float(vn["max_scale"]):
             problems.append(f"vertical_noise needs 0 < min_scale <= 1 <= max_scale, got {vn['min_scale']!r}, {vn['max_scale']!r}")
