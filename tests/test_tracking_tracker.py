@@ -1555,3 +1555,32 @@ def test_adsb_identity_codes():
     assert code(None) == code("") == code("4ca1f2", sensor="r1") == -1  # no identity, or not ADS-B
     assert Tracker(site, adsb_identity=False)._identity(
         Detection(t=0.0, sensor="ads", id=1, position=(0.0, 0.0, 0.0), icao24="4ca1f2")) == -1
+
+
+def test_a_soft_update_of_an_imm_track_weighs_each_modes_hypotheses_by_that_modes_posterior():
+    # One track, two modes (quiet, agile), two hypotheses: missed (the prediction, mode
+    # probabilities 0.9 / 0.1) and a report of weight 0.4 that only the agile mode
+    # explains (updated mode probabilities 0.05 / 0.95). p(h, j) = w_h mu_h[j]: the merged
+    # modes are 0.56 / 0.44, the quiet mode's state stays near its prediction (its share of
+    # the report is 0.4 * 0.05 / 0.56 = 3.6 %) and the agile mode's moves most of the way
+    # (0.4 * 0.95 / 0.44 = 86 %). The mixture of each mode is that of a brute-force sum.
+    from droneshield.tracking.tracker import _imm_hypothesis_mixture
+
+    d = 2
+    x_pred = np.array([[0.0, 0.0], [0.0, 0.0]])
+    x_hit = np.array([[1.0, 0.0], [10.0, 2.0]])
+    P_pred = np.stack([np.eye(d), 4.0 * np.eye(d)])
+    P_hit = np.stack([0.5 * np.eye(d), 2.0 * np.eye(d)])
+    xs, Ps = np.stack([x_pred, x_hit]), np.stack([P_pred, P_hit])
+    mus = np.array([[0.9, 0.1], [0.05, 0.95]])
+    w = np.array([0.6, 0.4])
+    mean, cov, mu = _imm_hypothesis_mixture(xs, Ps, mus, w, np.array([0, 0]), 1)
+    np.testing.assert_allclose(mu[0], [0.56, 0.44])
+    for j in range(2):
+        pj = w * mus[:, j] / np.sum(w * mus[:, j])
+        m = pj @ xs[:, j]
+        C = sum(pj[h] * (Ps[h, j] + np.outer(xs[h, j] - m, xs[h, j] - m)) for h in range(2))
+        np.testing.assert_allclose(mean[0, j], m)
+        np.testing.assert_allclose(cov[0, j], C)
+    assert abs(mean[0, 0, 0] - 0.4 * 0.05 / 0.56 * 1.0) < 1e-12
+    assert abs(mean[0, 1, 0] - 0.4 * 0.95 / 0.44 * 10.0) < 1e-12

@@ -277,6 +277,24 @@ def _take(cols: dict[str, np.ndarray], idx) -> dict[str, np.ndarray]:
     return {k: v[idx] for k, v in cols.items()}
 
 
+def _imm_hypothesis_mixture(xs: np.ndarray, Ps: np.ndarray, mus: np.ndarray, w: np.ndarray, owner: np.ndarray, n: int):
+    """IMM states (k, M, d), (k, M, d, d) with mode probabilities ``mus`` (k, M) of k
+    association hypotheses of weights ``w`` (k,), merged into n tracks by ``owner``.
+
+    p(h, j | Z) = w_h mu_h[j]: the merged mode probabilities are its sums over each
+    track's hypotheses, and mode j's state is the moment-matched mixture with the
+    weights p(h | j, Z) (Blom & Bloem 2000, IMM-PDA). Returns mean (n, M, d), covariance
+    (n, M, d, d) and mode probabilities (n, M)."""
+    W = w[:, None] * mus
+    mean = np.empty((n,) + xs.shape[1:])
+    cov = np.empty((n,) + Ps.shape[1:])
+    for j in range(mus.shape[1]):
+        mean[:, j], cov[:, j] = _gauss_mixture(xs[:, j], Ps[:, j], np.maximum(W[:, j], 1e-300), owner, n)
+    m = np.zeros((n, mus.shape[1]))
+    np.add.at(m, owner, W)
+    return mean, cov, m / m.sum(1, keepdims=True)
+
+
 def _gauss_mixture(xs: np.ndarray, Ps: np.ndarray, w: np.ndarray, owner: np.ndarray, n: int):
     """Moment-matched merge of weighted components (k, ...) into n groups by ``owner``."""
     tot = np.bincount(owner, weights=w, minlength=n)
@@ -1990,7 +2008,15 @@ class Tracker:
         return pt[ok], pdet[ok], ll[ok], nis[ok], covered
 
     def _mixture_update(self, pred, new_cols, at, aw, gain, hit_gain, updated):
-        """JPDA update: moment-matched mixture of 'missed' and each weighted pair."""
+        """JPDA update: moment-matched mixture of 'missed' and each weighted pair.
+
+        With an IMM, hypothesis h (miss, or pair) of weight w_h leaves mode j with
+        probability mu_h[j] (the predicted mode probabilities for the miss, the updated
+        ones for a pair), so p(h, j | Z) = w_h mu_h[j]. The track's mode probabilities
+        are the sums over h, and mode j's state is the mixture over h with the weights
+        p(h | j, Z) = w_h mu_h[j] / sum_h' w_h' mu_h'[j] (IMM-PDA, Blom & Bloem 2000):
+        a report that only the manoeuvre mode explains moves that mode's state, and
+        leaves the hover mode's at its prediction instead of spreading it over both."""
         c = self._cols
         est_cols = self._est.columns()
         tracks = np.unique(at)
@@ -2000,13 +2026,12 @@ class Tracker:
         w = np.concatenate([miss_w, aw])
         xs = np.concatenate([pred["x"][tracks], new_cols["x"]])
         Ps = np.concatenate([pred["P"][tracks], new_cols["P"]])
-        mean, cov = _gauss_mixture(xs, Ps, np.maximum(w, 1e-300), owner, len(tracks))
-        c["x"][tracks], c["P"][tracks] = mean, cov
         if "mu" in est_cols:
             mus = np.concatenate([pred["mu"][tracks], new_cols["mu"]])
-            m = np.zeros((len(tracks), mus.shape[1]))
-            np.add.at(m, owner, (w / np.bincount(owner, weights=w)[owner])[:, None] * mus)
-            c["mu"][tracks] = m / m.sum(1, keepdims=True)
+            mean, cov, c["mu"][tracks] = _imm_hypothesis_mixture(xs, Ps, mus, w, owner, len(tracks))
+        else:
+            mean, cov = _gauss_mixture(xs, Ps, np.maximum(w, 1e-300), owner, len(tracks))
+        c["x"][tracks], c["P"][tracks] = mean, cov
         is_hit = (1.0 - miss_w) >= 0.5
         best = np.full(len(tracks), -np.inf)
         np.maximum.at(best, local, gain)
