@@ -339,17 +339,9 @@ class EKF:
         if self.iterate_spread_rad is None or not self.laplace_likelihood:
             return y, S
         x, P = _as_batch(x, P)
-        mask = getattr(meas, "angle_mask", None)
-        if mask is None or not np.any(mask) or not len(x):
+        rows, m = self._diffuse(meas, S)
+        if m is None:
             return y, S
-        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
-        rows = np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
-        if not len(rows):
-            return y, S
-        take = getattr(meas, "take", None)
-        if getattr(meas, "n_rows", 1) != 1 and take is None:
-            return y, S
-        m = meas if getattr(meas, "n_rows", 1) == 1 else take(rows)
         xr, Pr, zr = x[rows], P[rows], np.asarray(z, dtype=float)[rows]
         yr, Hr, Rr, PHt, Sr = self._linearise(m, xr, Pr, zr)
         try:
@@ -384,19 +376,32 @@ class EKF:
 
         Returns None (no row iterated) or ``(rows, x, P, y, S)`` for the iterated rows.
         """
-        mask = getattr(meas, "angle_mask", None)
-        if mask is None or not np.any(mask):
+        rows, m = self._diffuse(meas, S)
+        if m is None:
             return None
-        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
-        rows = np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
-        if not len(rows):
-            return None
-        take = getattr(meas, "take", None)
-        if getattr(meas, "n_rows", 1) != 1 and take is None:
-            return None
-        m = meas if getattr(meas, "n_rows", 1) == 1 else take(rows)
         out = self._gauss_newton(m, x[rows], P[rows], np.asarray(z, dtype=float)[rows], x_ekf[rows], P_ekf[rows])
         return None if out is None else (rows,) + out
+
+    def diffuse_rows(self, meas, S) -> np.ndarray:
+        """Indices of the rows whose prior spreads a measured angle by more than
+        ``iterate_spread_rad`` (sqrt of the diagonal of ``S``, (n, dim, dim), at the angle
+        components of ``meas``): the rows :meth:`update` iterates."""
+        mask = getattr(meas, "angle_mask", None)
+        if self.iterate_spread_rad is None or mask is None or not np.any(mask) or not len(S):
+            return np.zeros(0, np.int64)
+        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
+        return np.flatnonzero(np.any(spread > self.iterate_spread_rad, axis=-1))
+
+    def _diffuse(self, meas, S):
+        """The diffuse rows and the measurement model of just those rows (None: no row, or a
+        per-row model that cannot be subset)."""
+        rows = self.diffuse_rows(meas, S)
+        if not len(rows):
+            return rows, None
+        if getattr(meas, "n_rows", 1) == 1:
+            return rows, meas
+        take = getattr(meas, "take", None)
+        return rows, (None if take is None else take(rows))
 
     def _gauss_newton(self, m, xp, Pp, zr, x_start, P_start=None, max_iterations=None):
         """Gauss-Newton from ``x_start`` (the one-step EKF posterior, covariance ``P_start``)

@@ -549,12 +549,11 @@ class AutoInitiator:
             self.pending = self.pending.take(self.pending.t >= t_s - p["window_s"])
         if passive:
             new = self._as_pending(passive)
-            self._held_new = np.zeros(len(new), bool)
-            used_new, used_old, tracks = self._triangulate_new(t_s, new)
+            used_new, used_old, held_new, tracks = self._triangulate_new(t_s, new)
             out.extend(tracks)
             if len(self.pending):
                 self.pending = self.pending.take(~used_old)
-            may_start = ((np.arange(len(passive)) < n_free) & ~self._held_new)[~used_new]
+            may_start = ((np.arange(len(passive)) < n_free) & ~held_new)[~used_new]
             new = new.take(~used_new)
             if p["range_parameterised"] and len(new):
                 started, consumed_old, rp_tracks = self._range_parameterised(t_s, new, may_start)
@@ -595,6 +594,10 @@ class AutoInitiator:
 
     # -- passive triangulation ----------------------------------------------
     def _triangulate_new(self, t_s: float, new: _Pending):
+        """Births from the new bearings and the pending ones. Returns the new and the old
+        bearings the births took (used_new, used_old), the new ones held for a tuple that
+        waits for a sensor's scan (held_new: they start nothing else this scan), and the
+        births."""
         p = self.p
         old = self.pending
         used_new = np.zeros(len(new), bool)
@@ -609,7 +612,7 @@ class AutoInitiator:
         ok &= ~((ib >= n_old) & (ib <= ia))
         ia, ib = ia[ok], ib[ok]
         if len(ia) == 0:
-            return used_new, used_old, []
+            return used_new, used_old, np.zeros(len(new), bool), []
         sa, sb = self._pos[allb.sensor[ia]], self._pos[allb.sensor[ib]]
         ua = np.stack([np.sin(allb.az[ia]), np.cos(allb.az[ia])], -1)
         ub = np.stack([np.sin(allb.az[ib]), np.cos(allb.az[ib])], -1)
@@ -657,7 +660,7 @@ class AutoInitiator:
             good[k] = chi2_in <= gate_pair
         ia, ib, ra, rb, sa, sb, ua, cross_ab = ia[good], ib[good], ra[good], rb[good], sa[good], sb[good], ua[good], cross_ab[good]
         if len(ia) == 0:
-            return used_new, used_old, []
+            return used_new, used_old, np.zeros(len(new), bool), []
         xy = sa[:, :2] + ra[:, None] * ua
         # Height: inverse-variance mean of the elevation-implied heights, else the prior.
         ha = sa[:, 2] + ra * np.tan(allb.el[ia])
@@ -835,8 +838,7 @@ class AutoInitiator:
             tracks = [NewTrack(b.t, x, P, b.detections) for b, (x, P) in zip(tracks, mixed)]
         used_old[:] = used[:n_old]
         used_new[:] = used[n_old:]
-        self._held_new = held[n_old:]
-        return used_new, used_old, tracks
+        return used_new, used_old, held[n_old:], tracks
 
     def _waits_for_a_scan(self, t_s: float, member: np.ndarray, covered_by: np.ndarray, allb: _Pending) -> np.ndarray:
         """(n_c,) bool: candidates covered by a sensor that is not a member and has had no
@@ -849,7 +851,7 @@ class AutoInitiator:
         t_min = np.min(np.where(has, allb.t[np.maximum(member, 0)], np.inf), axis=1)
         waits = np.zeros(len(member), bool)
         for s, sensor in enumerate(self._sensors):
-            period = getattr(sensor, "scan_period_s", None)
+            period = sensor.scan_period_s
             if not period or not np.isfinite(period) or period <= 0:
                 continue
             not_heard = self._last_scan[s] < t_min - 1e-9

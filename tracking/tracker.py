@@ -215,13 +215,13 @@ class _Estimator:
         pair-modes whose NIS under ``y``, ``S`` exceeds ``max_nis`` are returned
         unchanged (a filter without ``refine_innovation`` changes nothing)."""
         refine = getattr(self.filter, "refine_innovation", None)
-        thr = getattr(self.filter, "iterate_spread_rad", None)
-        mask = getattr(meas_all, "angle_mask", None)
-        if refine is None or thr is None or not getattr(self.filter, "laplace_likelihood", False) \
-                or mask is None or not np.any(mask) or not len(pt):
+        diffuse_rows = getattr(self.filter, "diffuse_rows", None)
+        if refine is None or diffuse_rows is None or not getattr(self.filter, "laplace_likelihood", False) or not len(pt):
             return y, S
-        spread = np.sqrt(np.maximum(np.diagonal(S, axis1=-2, axis2=-1), 0.0))[..., np.asarray(mask, bool)]
-        diffuse = np.any(spread > thr, axis=-1)
+        n_pairs, M, dim = y.shape
+        diffuse = np.zeros(n_pairs * M, bool)
+        diffuse[diffuse_rows(meas_all, S.reshape(-1, dim, dim))] = True
+        diffuse = diffuse.reshape(n_pairs, M)
         if skip is not None:
             diffuse &= ~np.asarray(skip, bool)[:, None]
         pair, mode = np.nonzero(diffuse)
