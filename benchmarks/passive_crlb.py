@@ -29,6 +29,12 @@ For each seed of the simulator's ``passive-only`` scenario:
   divided by the integrated autocorrelation time of its NEES series), the
   interval the smoothing benchmark uses; a matched filter falls inside it in
   about 93% of runs;
+* ``nees_tail`` and ``nees_by_truth_motion`` (diagnostics, not floors;
+  :mod:`droneshield.evaluation.nees_diagnostics`): the share of the 6-D NEES
+  samples above chi-square's 99% quantile (16.8; 1% under a matched filter),
+  their contribution to the mean and the mean of the rest (5.85 under a
+  matched filter); and the mean NEES while the matched drone hovers, cruises,
+  turns, accelerates along its track or climbs;
 * confirmation latency: for each drone, the time from its entry into the
   coverage (``max_range_m``) of at least three sensors to the first confirmed
   track snapshot within ``--latency-gate-m`` (150 m) of it and nearer to it
@@ -175,7 +181,8 @@ def first_confirmed_near(table, tracks, gate_m: float):
 
 
 def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: float, latency_gate_m: float):
-    from droneshield.evaluation import TruthTable, crlb_rmse_m, evaluate_tracks
+    from droneshield.evaluation import (TruthTable, crlb_rmse_m, evaluate_tracks, nees_by_truth_motion,
+                                        nees_tail_breakdown)
 
     sc = C.simulate("passive-only", seed, duration_s=duration_s, scan_period_s=batch_s)
     batches = C.scan_batches(sc.detections, sc.scan_period_s)
@@ -232,6 +239,8 @@ def run_seed(seed: int, duration_s, cutoff_m: float, q_mps2: float, batch_s: flo
         "nees_pos_mean": s["nees_pos_mean"],
         "nees_pos_interval_95": s["nees_pos_interval_95"],
         "nees_pos_interval_95_correlated": s["nees_pos_interval_95_correlated"],
+        "nees_tail": nees_tail_breakdown(scores.nees6, 6, 0.99),
+        "nees_by_truth_motion": nees_by_truth_motion(scores, table),
         "crlb_rmse_m": float(np.sqrt(np.mean(bound[fin] ** 2))) if np.any(fin) else None,
         "rmse_m_same_matches": float(np.sqrt(np.mean(err[fin] ** 2))) if np.any(fin) else None,
         "crlb_unobservable_matches": int(np.sum(~fin)),

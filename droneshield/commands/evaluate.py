@@ -8,8 +8,12 @@ Tracks part (keys): ``gospa_mean`` (m), ``gospa_loc`` / ``gospa_missed`` /
 position + velocity) with ``nees_interval_95``, ``n_truth``, ``n_tracks``,
 ``duration_s``; with ``--site`` also ``crlb_rmse_m``: the single-scan
 Cramér–Rao bound of the site's geometry on 3-D position, RMS over the truth
-samples the geometry fixes in 3-D. See
-:mod:`droneshield.evaluation.tracking_metrics` for the definitions.
+samples the geometry fixes in 3-D; with ``--nees-breakdown`` also
+``nees_tail`` (the NEES samples above chi-square's 99 % quantile and the mean
+of the rest, against a matched filter's 1 % and 5.87) and
+``nees_by_truth_motion`` (mean NEES while the matched object hovers, cruises,
+turns, accelerates or climbs). See :mod:`droneshield.evaluation.tracking_metrics`
+and :mod:`droneshield.evaluation.nees_diagnostics` for the definitions.
 
 Bad lines in the inputs are reported on stderr (file:line: field: message),
 the rest is scored, and the exit code is 1.
@@ -37,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--step-s", type=float, default=None, help="evaluate every STEP seconds (default: at every truth time)"
     )
+    parser.add_argument("--nees-breakdown", action="store_true",
+                        help="add nees_tail and nees_by_truth_motion: where the mean NEES comes from")
     parser.add_argument("--kinds", default=None, help="comma-separated truth kinds to score (e.g. drone); default all")
     # Assessments part (fusion engineer): droneshield.evaluation.fusion_metrics.evaluate_assessments_cli.
     parser.add_argument("--assessments", help="assessments.jsonl from `droneshield assess` (needs --tracks, --detections)")
@@ -102,6 +108,11 @@ def _score_tracks(args, truth, tracks, site) -> dict:
         eval_times_s=steps,
     )
     out = scores.summary()
+    if getattr(args, "nees_breakdown", False):
+        from droneshield.evaluation.nees_diagnostics import nees_by_truth_motion, nees_tail_breakdown
+
+        out["nees_tail"] = nees_tail_breakdown(scores.nees6, 6, 0.99)
+        out["nees_by_truth_motion"] = nees_by_truth_motion(scores, table)
     if site is not None:
         pos = table.state[..., :3].reshape(-1, 3)
         pos = pos[~np.isnan(pos[:, 0])]

@@ -1,10 +1,12 @@
 """Evaluation against ground truth (reads truth; never imported by the online layers).
 
 :mod:`.tracking_metrics` — GOSPA, OSPA, CLEAR-MOT (MOTA, MOTP, ID switches),
-RMSE and NEES of track files against truth; :mod:`.crlb` — single-scan and
-posterior Cramér–Rao bounds of the sensor geometry.
+RMSE and NEES of track files against truth; :mod:`.nees_diagnostics` — where a
+mean NEES comes from (its chi-square tail, the truth's motion at each sample);
+:mod:`.crlb` — single-scan and posterior Cramér–Rao bounds of the sensor geometry.
 """
 from .crlb import crlb_rmse_m, fisher_information, posterior_crlb, single_scan_crlb
+from .nees_diagnostics import MOTION_CLASSES, nees_by_truth_motion, nees_tail_breakdown, truth_motion_class
 from .tracking_metrics import (
     TrackingScores,
     TrackTable,
@@ -16,6 +18,7 @@ from .tracking_metrics import (
 )
 
 __all__ = [
+    "MOTION_CLASSES",
     "TrackTable",
     "TrackingScores",
     "TruthTable",
@@ -23,8 +26,11 @@ __all__ = [
     "evaluate_tracks",
     "fisher_information",
     "gospa",
+    "nees_by_truth_motion",
     "nees_interval",
+    "nees_tail_breakdown",
     "ospa",
     "posterior_crlb",
     "single_scan_crlb",
+    "truth_motion_class",
 ]

@@ -318,6 +318,9 @@ class TrackingScores:
     # track index of each nees6 / nees3 sample (samples of one track are in time order)
     nees6_track: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     nees3_track: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    # snapshot time (s) and truth column (TruthTable index) of each nees6 sample
+    nees6_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nees6_truth: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
     def nees_interval_correlated(self, dim: int = 6, probability: float = 0.95) -> tuple[float, float, float]:
         """Interval of the mean NEES with the effective sample size of the tracks' time-correlated
@@ -451,6 +454,8 @@ def evaluate_tracks(
     nees3: list[float] = []
     nees6_trk: list[int] = []
     nees3_trk: list[int] = []
+    nees6_t: list[float] = []
+    nees6_truth: list[int] = []
     first_match: dict[Any, float] = {}
     matches_out: list[tuple] = []
     truth_first: dict[Any, float] = {}
@@ -533,6 +538,8 @@ def evaluate_tracks(
                 if v6 is not None:
                     nees6.append(v6)
                     nees6_trk.append(i)
+                    nees6_t.append(float(TK.t_s[s]))
+                    nees6_truth.append(j)
                 if v3 is not None:
                     nees3.append(v3)
                     nees3_trk.append(i)
@@ -569,6 +576,8 @@ def evaluate_tracks(
         matches=matches_out,
         nees6_track=np.asarray(nees6_trk, int),
         nees3_track=np.asarray(nees3_trk, int),
+        nees6_t=np.asarray(nees6_t, float),
+        nees6_truth=np.asarray(nees6_truth, int),
     )
 
 
