@@ -13,7 +13,13 @@ the sensor silent for exponential-length spells.
 Acoustic DOA has the propagation delay: a report at reception time ``t``
 points where the drone was at emission time ``t_e`` solving
 ``t_e = t - |p(t_e) - s| / c`` (fixed-point iteration; it contracts by
-``|v|/c`` per step).
+``|v|/c`` per step). An object already flying when the scenario begins was
+flying before it: the sound an array receives in the first ``r / c`` seconds
+left it before ``t = 0``, at its starting state extrapolated back at its
+starting velocity. (Without that prehistory an array 300 m from a drone hears
+nothing of it for 0.9 s after the recording starts, which no deployment sees:
+the arrays were listening before the tracker started.) An object that appears
+later emits from its first sample on.
 
 Confidence scores (Beta-distributed, mean ``mu``, concentration 12) follow the
 paper's modality weaknesses: RF is lower for FHSS/encrypted links and absent for
@@ -113,7 +119,10 @@ def acoustic_emission_times(traj, sensor_pos, t_rx_s, c_mps: float, iterations: 
     for _ in range(iterations):
         pos, _, alive = _state_at_per_object(traj, te)
         rng_m = np.linalg.norm(pos - s, axis=-1)
-        te = t_rx[None, :] - np.where(np.isfinite(rng_m), rng_m, 0.0) / c_mps
+        # where the object did not exist at the current guess, keep it (not the reception
+        # time: the iteration would then alternate between the two, and an object that appears
+        # mid-run would be heard at the instant it appears, r / c too early)
+        te = np.where(np.isfinite(rng_m), t_rx[None, :] - rng_m / c_mps, te)
     pos, _, alive = _state_at_per_object(traj, te)
     return te, pos, alive
 
@@ -132,6 +141,13 @@ def _state_at_per_object(traj, t_nm):
     pos = P[rows, i0] * (1 - w) + P[rows, i1] * w
     vel = V[rows, i0] * (1 - w) + V[rows, i1] * w
     alive = A[rows, i0] & A[rows, i1] & (f >= -1e-9) & (f <= k - 1 + 1e-9)
+    # before the first sample: an object alive at it was flying already, at its starting velocity
+    before = (f < 0.0) & A[:, :1]
+    if np.any(before):
+        back = (t_nm - t0)[..., None] * V[:, None, 0]
+        pos = np.where(before[..., None], P[:, None, 0] + back, pos)
+        vel = np.where(before[..., None], V[:, None, 0], vel)
+        alive = alive | before
     return pos, vel, alive
 
 

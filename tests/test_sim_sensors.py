@@ -233,3 +233,33 @@ def test_visual_confidence_and_detection_fall_at_night_and_in_fog():
     day, night, fog = out[("day", "clear")], out[("night", "clear")], out[("day", "fog")]
     assert night[0] < 0.7 * day[0] and fog[0] < 0.8 * day[0]
     assert night[1] < day[1] - 0.2 and fog[1] < day[1] - 0.2
+
+
+def test_a_drone_flying_when_the_scenario_begins_was_heard_before_it():
+    """Sound that reaches an array in its first r / c seconds left the drone before t = 0: at its
+    starting state extrapolated back at its starting velocity. A drone that appears later emits
+    from its first sample on."""
+    from droneshield.sim.kinematics import Trajectories
+    from droneshield.sim.sensors import acoustic_emission_times
+
+    t = np.round(np.arange(0.0, 5.0, 0.1), 10)
+    pos = np.full((2, t.size, 3), np.nan)
+    vel = np.full((2, t.size, 3), np.nan)
+    alive = np.zeros((2, t.size), bool)
+    pos[0] = np.c_[343.0 + 10.0 * t, np.zeros_like(t), np.zeros_like(t)]  # east at 10 m/s from 343 m out
+    vel[0] = [10.0, 0.0, 0.0]
+    alive[0] = True
+    late = t >= 2.0 - 1e-9  # hovers 343 m north from t = 2 s on
+    pos[1, late] = [0.0, 343.0, 0.0]
+    vel[1, late] = 0.0
+    alive[1, late] = True
+    traj = Trajectories(t, pos, vel, alive)
+    te, p, ok = acoustic_emission_times(traj, [0.0, 0.0, 0.0], np.array([0.5, 2.5, 3.5]), 343.0)
+    # te = 0.5 - (343 + 10 te) / 343  ->  te = -0.5 / (1 + 10 / 343)
+    expect = -0.5 / (1.0 + 10.0 / 343.0)
+    assert ok[0].all()
+    assert te[0, 0] == pytest.approx(expect, abs=1e-9)
+    assert p[0, 0] == pytest.approx([343.0 + 10.0 * expect, 0.0, 0.0], abs=1e-6)
+    # the late drone: nothing emitted before it appeared
+    assert not ok[1, 0] and not ok[1, 1] and ok[1, 2]
+    assert te[1, 2] == pytest.approx(2.5, abs=1e-9)
