@@ -32,7 +32,7 @@ For each seed of the simulator's ``passive-only`` scenario:
 * ``nees_tail`` and ``nees_by_truth_motion`` (diagnostics, not floors;
   :mod:`droneshield.evaluation.nees_diagnostics`): the share of the 6-D NEES
   samples above chi-square's 99% quantile (16.8; 1% under a matched filter),
-  their contribution to the mean and the mean of the rest (5.85 under a
+  their contribution to the mean and the mean of the rest (5.87 under a
   matched filter); and the mean NEES while the matched drone hovers, cruises,
   turns, accelerates along its track or climbs;
 * confirmation latency: for each drone, the time from its entry into the

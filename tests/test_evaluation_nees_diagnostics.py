@@ -23,6 +23,8 @@ def test_a_matched_filters_nees_has_the_chi_square_tail_and_body():
     # the closed form d F_{d+2}(q) / F_d(q) against the samples' own truncated mean
     assert b["body_mean_expected"] == pytest.approx(np.mean(x[x <= b["quantile"]]), abs=0.01)
     assert b["body_mean"] == pytest.approx(b["body_mean_expected"], abs=0.01)
+    assert b["contribution_above"] == pytest.approx(b["contribution_above_expected"], abs=0.01)
+    assert b["body_mean_expected"] * 0.99 + b["contribution_above_expected"] == pytest.approx(6.0)
     # body and tail add up to the mean
     assert b["body_mean"] * (1 - b["fraction_above"]) + b["contribution_above"] == pytest.approx(x.mean())
 

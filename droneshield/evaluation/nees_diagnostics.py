@@ -10,10 +10,11 @@ read ground truth).
   matched filter a fraction ``1 - probability`` lies in the tail and the body's
   mean is :math:`E[X \\mid X \\le q] = d\\, F_{d+2}(q) / F_d(q)` (from
   :math:`x f_d(x) = d f_{d+2}(x)` for the chi-square densities :math:`f`); at
-  ``probability = 0.99`` and ``d = 6``: 1 % above :math:`q = 16.81`, body mean
-  5.85. A filter can meet its mean-NEES interval with a conservative body and
-  a heavy tail (errors it did not foresee, covered on average by covariances
-  too wide elsewhere); the breakdown tells that apart from a consistent one.
+  ``probability = 0.99`` and ``d = 6``: 1 % above :math:`q = 16.81`, contributing
+  0.19 to the mean, and a body mean of 5.87. A filter can meet its mean-NEES
+  interval with a conservative body and a heavy tail (errors it did not foresee,
+  covered on average by covariances too wide elsewhere); the breakdown tells that
+  apart from a consistent one.
 * :func:`nees_by_truth_motion`: the samples grouped by what the matched truth
   object was doing at the snapshot time (ENU, from its velocity and its
   acceleration by central difference over ``2 dt_s``): ``hover`` (speed and
@@ -39,8 +40,10 @@ def nees_tail_breakdown(nees, dim: int = 6, probability: float = 0.99) -> dict[s
 
     Returns ``quantile``; ``fraction_above`` and its matched-filter value
     ``fraction_above_expected``; ``contribution_above``: the tail's share of the
-    mean NEES (sum of the tail's samples over all samples); ``body_mean`` and
-    its matched-filter value ``body_mean_expected``; ``samples``. Raises
+    mean NEES (sum of the tail's samples over all samples) and its matched-filter
+    value ``contribution_above_expected`` (:math:`d\\,(1 - F_{d+2}(q))`, 0.19 at
+    d = 6 and 99 %); ``body_mean`` and its matched-filter value
+    ``body_mean_expected``; ``samples``. Raises
     ``ValueError`` for a ``probability`` outside (0, 1) or a ``dim`` below 1.
     """
     if not 0.0 < float(probability) < 1.0:
@@ -53,6 +56,7 @@ def nees_tail_breakdown(nees, dim: int = 6, probability: float = 0.99) -> dict[s
     q = float(chi2.ppf(probability, d))
     body_expected = float(d * chi2.cdf(q, d + 2) / chi2.cdf(q, d))
     out: dict[str, Any] = {"quantile": q, "fraction_above_expected": 1.0 - float(probability),
+                           "contribution_above_expected": float(d * chi2.sf(q, d + 2)),
                            "body_mean_expected": body_expected, "samples": int(v.size)}
     if v.size == 0:
         out.update(fraction_above=None, contribution_above=None, body_mean=None)
