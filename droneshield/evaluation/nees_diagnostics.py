@@ -78,8 +78,7 @@ def truth_motion_class(velocity_mps, accel_mps2, hover_speed_mps: float = 0.5, h
     speed = np.linalg.norm(v, axis=1)
     amag = np.linalg.norm(a, axis=1)
     moving = speed >= hover_speed_mps
-    with np.errstate(invalid="ignore", divide="ignore"):
-        along = np.where(moving, np.abs(np.sum(a * v, axis=1)) / np.where(moving, speed, 1.0), amag)
+    along = np.where(moving, np.abs(np.sum(a * v, axis=1)) / np.where(moving, speed, 1.0), amag)
     normal = np.sqrt(np.maximum(amag**2 - along**2, 0.0))
     cls = np.full(v.shape[0], MOTION_CLASSES.index("cruise"))
     cls[np.abs(v[:, 2]) > climb_mps] = MOTION_CLASSES.index("climb")
@@ -109,10 +108,10 @@ def nees_by_truth_motion(scores: TrackingScores, truth: TruthTable, dt_s: float 
     cls = np.full(v6.size, -1)
     for s in range(0, v6.size, int(chunk)):
         sl = slice(s, min(s + int(chunk), v6.size))
-        rows = np.arange(sl.stop - sl.start)
-        now = truth.at(t[sl])[rows, j[sl]]
-        before = truth.at(t[sl] - dt_s)[rows, j[sl]]
-        after = truth.at(t[sl] + dt_s)[rows, j[sl]]
+        m = sl.stop - sl.start
+        # truth at t - dt, t, t + dt in one interpolation, each sample's own object
+        at = truth.at(np.concatenate([t[sl] - dt_s, t[sl], t[sl] + dt_s]))[np.arange(3 * m), np.tile(j[sl], 3)]
+        before, now, after = at[:m], at[m:2 * m], at[2 * m:]
         acc = (after[:, 3:] - before[:, 3:]) / (2.0 * dt_s)
         ok = np.isfinite(now[:, 3]) & np.all(np.isfinite(acc), axis=1)
         c = truth_motion_class(now[:, 3:], np.where(ok[:, None], acc, 0.0), **thresholds)
