@@ -8,8 +8,8 @@ SYSDEPS := libusb-1.0-0 libvulkan1 mesa-vulkan-drivers
 
 $(STAMP): setup.py
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[all,dev]'
+	$(PY) -m pip install -q --no-cache-dir torch==2.13.0
+	$(PY) -m pip install -q --no-cache-dir -e '.[all,dev]'
 	@touch $(STAMP)
 
 install: $(STAMP)
