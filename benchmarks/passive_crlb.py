@@ -34,7 +34,8 @@ For each seed of the simulator's ``passive-only`` scenario:
   samples above chi-square's 99% quantile (16.8; 1% under a matched filter),
   their contribution to the mean and the mean of the rest (5.87 under a
   matched filter); and the mean NEES while the matched drone hovers, cruises,
-  turns, accelerates along its track or climbs;
+  turns, accelerates along its track or climbs, with its position and velocity
+  marginals (3 each under a matched filter);
 * confirmation latency: for each drone, the time from its entry into the
   coverage (``max_range_m``) of at least three sensors to the first confirmed
   track snapshot within ``--latency-gate-m`` (150 m) of it and nearer to it

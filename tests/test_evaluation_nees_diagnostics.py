@@ -83,11 +83,13 @@ def _flight():
 def test_nees_by_truth_motion_groups_the_samples_by_what_the_drone_was_doing():
     flight = _flight()
     truth = [TruthState(t=t, id="D1", position=tuple(p), velocity=tuple(v), kind="drone") for t, p, v in flight]
-    # a track whose error is 1, 2, 3, 4 sigma (NEES 1, 4, 9, 16) in the hover, acceleration, turn, climb
+    # a track whose error is 1, 2, 3, 4 sigma (NEES 1, 4, 9, 16) in the hover, acceleration, turn, climb:
+    # in position while it hovers and turns, in velocity while it accelerates and climbs
     tracks = []
     for t, p, v in flight:
         k = 1.0 if t < 10 else 2.0 if t < 15 else 3.0 if t < 25 else 4.0
-        x = np.r_[p, v] + np.r_[k, 0, 0, 0, 0, 0]
+        in_velocity = 10 <= t < 15 or t >= 25
+        x = np.r_[p, v] + (np.r_[0, 0, 0, k, 0, 0] if in_velocity else np.r_[k, 0, 0, 0, 0, 0])
         tracks.append(TrackState(t=t, track=7, status="confirmed", position=tuple(x[:3]), velocity=tuple(x[3:]),
                                  covariance=tuple(map(tuple, np.eye(6)))))
     table = TruthTable.from_states(truth)
@@ -98,6 +100,15 @@ def test_nees_by_truth_motion_groups_the_samples_by_what_the_drone_was_doing():
     assert out["accel"]["nees_median"] == pytest.approx(4.0)
     assert out["turn"]["nees_median"] == pytest.approx(9.0)
     assert out["climb"]["nees_median"] == pytest.approx(16.0)
+    # the 6-D value split into its position and velocity marginals (identity covariance: they add up)
+    assert out["hover"]["position_nees_mean"] == pytest.approx(1.0) and out["hover"]["velocity_nees_mean"] == 0.0
+    assert out["turn"]["position_nees_mean"] == pytest.approx(9.0, rel=0.01)
+    assert out["turn"]["velocity_nees_mean"] < 0.5  # a sample or two at the joins between segments
+    assert out["accel"]["velocity_nees_mean"] == pytest.approx(4.0, rel=0.05)
+    assert out["accel"]["position_nees_mean"] < 0.5
+    assert out["climb"]["velocity_nees_mean"] == pytest.approx(16.0, rel=0.01)
+    assert scores.nees6_position.size == scores.nees6_velocity.size == scores.nees6.size
+    assert np.allclose(scores.nees6_position + scores.nees6_velocity, scores.nees6)
     assert out["cruise"]["samples"] <= 3  # only the joins between segments
     for name, n in (("hover", 100), ("accel", 50), ("turn", 100), ("climb", 100)):
         assert abs(out[name]["samples"] - n) <= 3, (name, out[name])

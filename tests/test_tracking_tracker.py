@@ -1584,3 +1584,28 @@ def test_a_soft_update_of_an_imm_track_weighs_each_modes_hypotheses_by_that_mode
         np.testing.assert_allclose(cov[0, j], C)
     assert abs(mean[0, 0, 0] - 0.4 * 0.05 / 0.56 * 1.0) < 1e-12
     assert abs(mean[0, 1, 0] - 0.4 * 0.95 / 0.44 * 10.0) < 1e-12
+
+
+def test_mode_probabilities_tell_a_hovering_drone_from_a_cruising_one():
+    # one drone holds station, one flies straight at 12 m/s; a 0.3 deg / 3 m radar at 1 Hz for 40 s
+    site, dets = _radar_run([((600.0, 200.0, 80.0), (0.0, 0.0, 0.0)), ((-500.0, 400.0, 120.0), (12.0, 0.0, 0.0))],
+                            40.0)
+    tracker = Tracker(site)
+    for batch in by_time(dets):
+        tracker.process(batch)
+    mp = tracker.mode_probabilities()
+    snaps = {s.track: s for s in tracker.tracks()}
+    assert set(mp) == set(snaps) and len(mp) == 2
+    names = ("cruise", "turn_left", "turn_right", "hover", "manoeuvre")
+    by_speed = sorted(mp, key=lambda k: np.linalg.norm(snaps[k].velocity))
+    hovering, cruising = mp[by_speed[0]], mp[by_speed[1]]
+    for m in (hovering, cruising):
+        assert tuple(m) == names and sum(m.values()) == pytest.approx(1.0)
+    # the chain's stationary prior (sojourns 20, 4, 4, 10, 3 s) gives hover 0.24 and cruise 0.49
+    assert hovering["hover"] > 0.4 and hovering["hover"] > cruising["hover"] + 0.2
+    assert cruising["cruise"] > 0.6 and cruising["cruise"] > hovering["cruise"] + 0.2
+    assert set(tracker.mode_probabilities("all")) >= set(mp)
+    single = Tracker(site, {"motion": "cv"})
+    for batch in by_time(dets)[:5]:
+        single.process(batch)
+    assert all(m == {"cv": 1.0} for m in single.mode_probabilities("all").values())

@@ -549,6 +549,27 @@ class Tracker:
             cols["t"] = np.full(len(sel), float(t_s))
         return self._snapshots(cols, np.arange(len(sel)), None)
 
+    def mode_probabilities(self, status: str = "confirmed") -> dict[Any, dict[str, float]]:
+        """Each track's motion-mode probabilities at its last update: ``{track id: {mode name: p}}``.
+
+        ``status`` as in :meth:`tracks`. With the IMM (the default ``motion: imm``)
+        the names are the mode set's (``cruise``, ``turn_left``, ...) and each
+        track's probabilities sum to one; with a single motion model every track
+        has that model's name at 1.0. Computed on request, not kept per snapshot.
+        """
+        c = self._cols
+        if status == "all":
+            sel = np.flatnonzero(np.ones(len(c["id"]), dtype=bool))
+        else:
+            sel = np.flatnonzero(c["status"] == STATUS_NAMES.index(status))
+        ids = c["id"][sel].tolist()
+        if self._est.imm is None:
+            name = str(getattr(self._est.motion, "name", type(self._est.motion).__name__))
+            return {i: {name: 1.0} for i in ids}
+        names = tuple(self._est.imm.mode_names)
+        mu = c["mu"][sel].tolist()
+        return {i: dict(zip(names, m)) for i, m in zip(ids, mu)}
+
     def drain(self) -> list[TrackState]:
         """End of stream: runs the scans still waiting for the stream's clock (see :meth:`_schedule`)
         and returns the snapshots they emit. Waiting scans more than ``max_future_s`` ahead of the

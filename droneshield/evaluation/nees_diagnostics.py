@@ -21,7 +21,11 @@ read ground truth).
   acceleration below ``hover_speed_mps`` / ``hover_accel_mps2``), ``turn``
   (acceleration normal to the velocity above ``accel_mps2``), ``accel``
   (along-track acceleration above it), ``climb`` (vertical speed above
-  ``climb_mps``), else ``cruise``; the first that applies, in that order.
+  ``climb_mps``), else ``cruise``; the first that applies, in that order. Each
+  class also has the mean NEES of the samples' position and velocity marginals
+  (3 each under a matched filter), which says whether a class's excess or
+  deficit is in where the filter puts the drone or in how fast it thinks it
+  moves.
 """
 from __future__ import annotations
 
@@ -95,7 +99,9 @@ def nees_by_truth_motion(scores: TrackingScores, truth: TruthTable, dt_s: float 
     ``scores`` from :func:`~droneshield.evaluation.evaluate_tracks` on the same
     ``truth`` table (it records each sample's time and truth object). Per class:
     ``samples``, ``fraction`` (of the samples with a class), ``nees_mean``,
-    ``nees_median``; samples whose truth is absent at ``t +- dt_s`` (the ends of a
+    ``nees_median``, and ``position_nees_mean`` / ``velocity_nees_mean``: the
+    mean 3-D NEES of the position and of the velocity marginal (3 each under a
+    matched filter; None where ``scores`` did not record them); samples whose truth is absent at ``t +- dt_s`` (the ends of a
     path) have no class. ``thresholds``: the keyword arguments of
     :func:`truth_motion_class`.
     """
@@ -117,11 +123,19 @@ def nees_by_truth_motion(scores: TrackingScores, truth: TruthTable, dt_s: float 
         c = truth_motion_class(now[:, 3:], np.where(ok[:, None], acc, 0.0), **thresholds)
         cls[sl] = np.where(ok, c, -1)
     n_classed = int(np.sum(cls >= 0))
+    parts = {}
+    for key, attr in (("position_nees_mean", "nees6_position"), ("velocity_nees_mean", "nees6_velocity")):
+        a = np.asarray(getattr(scores, attr, np.zeros(0)), dtype=float)
+        parts[key] = a if a.size == v6.size else None
     out: dict[str, dict[str, Any]] = {}
     for k, name in enumerate(MOTION_CLASSES):
-        x = v6[cls == k]
-        out[name] = {"samples": int(x.size),
-                     "fraction": float(x.size / n_classed) if n_classed else None,
-                     "nees_mean": float(np.mean(x)) if x.size else None,
-                     "nees_median": float(np.median(x)) if x.size else None}
+        sel = cls == k
+        x = v6[sel]
+        row = {"samples": int(x.size),
+               "fraction": float(x.size / n_classed) if n_classed else None,
+               "nees_mean": float(np.mean(x)) if x.size else None,
+               "nees_median": float(np.median(x)) if x.size else None}
+        for key, a in parts.items():
+            row[key] = float(np.mean(a[sel])) if a is not None and x.size else None
+        out[name] = row
     return out

@@ -321,6 +321,10 @@ class TrackingScores:
     # snapshot time (s) and truth column (TruthTable index) of each nees6 sample
     nees6_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     nees6_truth: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    # of each nees6 sample, the NEES of its 3-D position and of its 3-D velocity marginal (chi-square 3 each
+    # under a matched filter; they do not add up to the 6-D value where position and velocity errors correlate)
+    nees6_position: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nees6_velocity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def nees_interval_correlated(self, dim: int = 6, probability: float = 0.95) -> tuple[float, float, float]:
         """Interval of the mean NEES with the effective sample size of the tracks' time-correlated
@@ -456,6 +460,8 @@ def evaluate_tracks(
     nees3_trk: list[int] = []
     nees6_t: list[float] = []
     nees6_truth: list[int] = []
+    nees6_pos: list[float] = []
+    nees6_vel: list[float] = []
     first_match: dict[Any, float] = {}
     matches_out: list[tuple] = []
     truth_first: dict[Any, float] = {}
@@ -534,12 +540,14 @@ def evaluate_tracks(
                 nees_seen.add(s)
                 e = TK.state[s] - tr_at[q, r]
                 P = TK.covariance[s]
-                v6, v3 = _nees(e, P)
+                v6, v3, vv = _nees(e, P)
                 if v6 is not None:
                     nees6.append(v6)
                     nees6_trk.append(i)
                     nees6_t.append(float(TK.t_s[s]))
                     nees6_truth.append(j)
+                    nees6_pos.append(v3)
+                    nees6_vel.append(vv)
                 if v3 is not None:
                     nees3.append(v3)
                     nees3_trk.append(i)
@@ -578,17 +586,20 @@ def evaluate_tracks(
         nees3_track=np.asarray(nees3_trk, int),
         nees6_t=np.asarray(nees6_t, float),
         nees6_truth=np.asarray(nees6_truth, int),
+        nees6_position=np.asarray(nees6_pos, float),
+        nees6_velocity=np.asarray(nees6_vel, float),
     )
 
 
 def _nees(e: np.ndarray, P: np.ndarray):
-    """(6-D NEES, 3-D position NEES) via Cholesky; None for a covariance that is not positive definite."""
+    """(6-D NEES, 3-D position NEES, 3-D velocity NEES) via Cholesky; None for a covariance (block)
+    that is not positive definite."""
     out = []
-    for sl in (slice(0, 6), slice(0, 3)):
+    for sl in (slice(0, 6), slice(0, 3), slice(3, 6)):
         try:
             L = np.linalg.cholesky(0.5 * (P[sl, sl] + P[sl, sl].T))
             y = np.linalg.solve(L, e[sl])
             out.append(float(y @ y))
         except np.linalg.LinAlgError:
             out.append(None)
-    return out[0], out[1]
+    return out[0], out[1], out[2]
