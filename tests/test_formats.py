@@ -355,6 +355,7 @@ SITE_RULES = [
     ({"t": 1.0, "sensor": "ac1", "bbox": [1, 2, 3, 4]}, "az_deg", "required field missing"),
     ({"t": 1.0, "sensor": "ads", "az_deg": 3.0}, "position", "needs position or lat, lon, alt_m"),
     ({"t": 1.0, "sensor": "rf1", "az_deg": 1.0, "el_deg": 2.0}, "el_deg", "measures azimuth only"),
+    ({"t": 1.0, "sensor": "rf2", "az_deg": 1.0}, "el_deg", "measures elevation"),
 ]
 
 

@@ -150,6 +150,9 @@ def _check(obj: dict, source: str, line: int, default_id, sensors: dict | None, 
                     c.add("lat", "an adsb lat/lon/alt_m needs the site's origin to map to ENU; the site has none")
             if "el_deg" in obj and s.type in ("rf", "acoustic") and s.sigma_el_deg is None and "sigma_el_deg" not in obj:
                 c.add("el_deg", f"sensor {sensor!r} measures azimuth only (no sigma_el_deg in the site or on the detection)", obj["el_deg"])
+            if "el_deg" not in obj and "az_deg" in obj and s.type in ("rf", "acoustic") and s.sigma_el_deg is not None:
+                c.missing("el_deg", f"sensor {sensor!r} measures elevation, sigma_el_deg in the site; the tracker "
+                          "takes its reports with el_deg only")
 
     if c.issues:
         return None, c.issues
