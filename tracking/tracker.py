@@ -534,10 +534,7 @@ class Tracker:
         """Current snapshots of tracks with ``status`` ("tentative", "confirmed" or "all"),
         at their last update time or, if ``t_s`` is given, predicted to ``t_s`` (s)."""
         c = self._cols
-        if status == "all":
-            sel = np.arange(len(c["id"]))
-        else:
-            sel = np.flatnonzero(c["status"] == STATUS_NAMES.index(status))
+        sel = self._rows_with_status(status)
         if len(sel) == 0:
             return []
         cols = _take(c, sel)
@@ -549,6 +546,12 @@ class Tracker:
             cols["t"] = np.full(len(sel), float(t_s))
         return self._snapshots(cols, np.arange(len(sel)), None)
 
+    def _rows_with_status(self, status: str) -> np.ndarray:
+        """Column-store rows of the tracks with ``status`` ("tentative", "confirmed" or "all")."""
+        if status == "all":
+            return np.arange(len(self._cols["id"]))
+        return np.flatnonzero(self._cols["status"] == STATUS_NAMES.index(status))
+
     def mode_probabilities(self, status: str = "confirmed") -> dict[Any, dict[str, float]]:
         """Each track's motion-mode probabilities at its last update: ``{track id: {mode name: p}}``.
 
@@ -558,10 +561,7 @@ class Tracker:
         has that model's name at 1.0. Computed on request, not kept per snapshot.
         """
         c = self._cols
-        if status == "all":
-            sel = np.flatnonzero(np.ones(len(c["id"]), dtype=bool))
-        else:
-            sel = np.flatnonzero(c["status"] == STATUS_NAMES.index(status))
+        sel = self._rows_with_status(status)
         ids = c["id"][sel].tolist()
         if self._est.imm is None:
             name = str(getattr(self._est.motion, "name", type(self._est.motion).__name__))

@@ -101,9 +101,9 @@ def nees_by_truth_motion(scores: TrackingScores, truth: TruthTable, dt_s: float 
     ``samples``, ``fraction`` (of the samples with a class), ``nees_mean``,
     ``nees_median``, and ``position_nees_mean`` / ``velocity_nees_mean``: the
     mean 3-D NEES of the position and of the velocity marginal (3 each under a
-    matched filter; None where ``scores`` did not record them); samples whose truth is absent at ``t +- dt_s`` (the ends of a
-    path) have no class. ``thresholds``: the keyword arguments of
-    :func:`truth_motion_class`.
+    matched filter; None where ``scores`` did not record them); samples whose
+    truth is absent at ``t +- dt_s`` (the ends of a path) have no class.
+    ``thresholds``: the keyword arguments of :func:`truth_motion_class`.
     """
     t = np.asarray(scores.nees6_t, dtype=float)
     j = np.asarray(scores.nees6_truth, dtype=int)
@@ -125,7 +125,7 @@ def nees_by_truth_motion(scores: TrackingScores, truth: TruthTable, dt_s: float 
     n_classed = int(np.sum(cls >= 0))
     parts = {}
     for key, attr in (("position_nees_mean", "nees6_position"), ("velocity_nees_mean", "nees6_velocity")):
-        a = np.asarray(getattr(scores, attr, np.zeros(0)), dtype=float)
+        a = np.asarray(getattr(scores, attr), dtype=float)
         parts[key] = a if a.size == v6.size else None
     out: dict[str, dict[str, Any]] = {}
     for k, name in enumerate(MOTION_CLASSES):
